@@ -1,0 +1,354 @@
+"""Open chains: forward kinematics (product of exponentials) and Jacobians.
+
+Space form: ``T(theta) = exp([S1] th1) ... exp([Sn] thn) M``. Body form:
+``T(theta) = M exp([B1] th1) ... exp([Bn] thn)``. ``S_list`` / ``B_list`` are
+``(6, n)`` arrays whose *columns* are screws ``(omega, v)``; a Python list or
+tuple of ``n`` 6-vectors is accepted too (each element one screw).
+
+Screw axes must be normalised: a unit ``omega`` (revolute, any pitch), or
+``omega = 0`` with a unit ``v`` (prismatic). Anything else is almost always a
+typo, so it is rejected rather than silently scaling the joint variable.
+
+``theta`` of shape ``(n,)`` gives one result (``(4, 4)`` or ``(6, n)``); shape
+``(N, n)`` gives a stacked batch ``(N, 4, 4)`` / ``(N, 6, n)``, computed with
+array operations over the batch (the only Python loop is over the n joints).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from labkit import _checks
+from labkit.lie import _adjoint, _inverse, _log_se3, _skew
+
+__all__ = ["Chain", "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd",
+           "screw_list", "joint_angles"]
+
+_UNIT_TOL = 1e-6
+
+
+# --------------------------------------------------------------------------- validation
+
+def screw_list(S_list, name: str = "S_list") -> np.ndarray:
+    """``S_list`` as a validated ``(6, n)`` float array of normalised screw axes.
+
+    A list/tuple is read as a sequence of screws (one 6-vector each); an ndarray
+    must already be ``(6, n)`` with screws as columns.
+    """
+    is_sequence = isinstance(S_list, (list, tuple))
+    arr = _checks.as_float_array(S_list, name)
+    if is_sequence:
+        if arr.ndim != 2 or arr.shape[1] != 6:
+            raise ValueError(f"{name} given as a list must hold 6-vectors (one screw each), "
+                             f"got shape {_checks.shape_str(arr.shape)}")
+        arr = arr.T
+    elif arr.ndim == 1 and arr.shape[0] == 6:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != 6:
+        hint = ""
+        if arr.ndim == 2 and arr.shape[1] == 6:
+            hint = " It looks like the screws are rows: pass S_list.T (screws as columns)."
+        raise ValueError(f"{name} must be a 6 x n array with one screw (omega, v) per column, "
+                         f"got shape {_checks.shape_str(arr.shape)}.{hint}")
+    if arr.shape[1] == 0:
+        raise ValueError(f"{name} has no screws (shape (6, 0))")
+    w_norm = np.linalg.norm(arr[:3], axis=0)
+    v_norm = np.linalg.norm(arr[3:], axis=0)
+    for i in range(arr.shape[1]):
+        unit_w = abs(w_norm[i] - 1) < _UNIT_TOL
+        prismatic = w_norm[i] < _UNIT_TOL and abs(v_norm[i] - 1) < _UNIT_TOL
+        if not (unit_w or prismatic):
+            raise ValueError(
+                f"{name} column {i} (joint {i + 1}) = {np.array2string(arr[:, i], precision=4)} is not a "
+                f"screw axis: |omega| = {w_norm[i]:.6g}. Expected |omega| = 1 (revolute) or omega = 0 "
+                f"with |v| = 1 (prismatic).")
+    return arr
+
+
+def joint_angles(theta, n: int, name: str = "theta") -> np.ndarray:
+    """``theta`` as ``(n,)`` or ``(N, n)`` float array; clear errors otherwise."""
+    th = _checks.as_float_array(theta, name)
+    if th.ndim == 0 or th.ndim > 2 or th.shape[-1] != n:
+        got = _checks.shape_str(th.shape)
+        if th.ndim in (1, 2) and th.shape[-1] != n:
+            raise ValueError(f"{name} has {th.shape[-1]} joint values (shape {got}) but the chain has "
+                             f"{n} screws; expected shape ({n},) or (N, {n})")
+        raise ValueError(f"{name} must have shape ({n},) or (N, {n}), got {got}")
+    return th
+
+
+def _home(M, name: str = "M") -> np.ndarray:
+    M = _checks.transform(M, name)
+    if M.ndim != 2:
+        raise ValueError(f"{name} must be a single 4x4 transform, got shape {_checks.shape_str(M.shape)}")
+    return M
+
+
+# --------------------------------------------------------------------------- kernels
+
+def _joint_motions(S: np.ndarray, th: np.ndarray):
+    """Rotations ``(..., n, 3, 3)`` and translations ``(..., n, 3)`` of ``exp([S_i] th_i)``.
+
+    With K = [omega] (unit or zero), R = I + sin K + (1 - cos) K^2 and
+    p = th v + (1 - cos) K v + (th - sin) K^2 v, so the per-joint constants are
+    computed once and each pose costs a few multiply-adds.
+    """
+    w, v = S[:3].T, S[3:].T                               # (n, 3)
+    K = _skew(w)                                          # (n, 3, 3)
+    K2 = K @ K
+    Kv = np.einsum("nij,nj->ni", K, v)
+    K2v = np.einsum("nij,nj->ni", K2, v)
+    s, c1 = np.sin(th), 1 - np.cos(th)
+    R = np.eye(3) + s[..., None, None] * K + c1[..., None, None] * K2
+    p = th[..., None] * v + c1[..., None] * Kv + (th - s)[..., None] * K2v
+    return R, p
+
+
+def _matvec(R: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return (R @ x[..., None])[..., 0]
+
+
+def _compose_space(S: np.ndarray, th: np.ndarray, M: np.ndarray | None, want_jacobian: bool):
+    """Walk the chain base to tip, returning (T, J_s); either may be None."""
+    R_j, p_j = _joint_motions(S, th)
+    n = S.shape[1]
+    batch = th.shape[:-1]
+    R = np.broadcast_to(np.eye(3), batch + (3, 3))
+    p = np.zeros(batch + (3,))
+    J = np.empty(batch + (6, n)) if want_jacobian else None
+    for i in range(n):
+        if want_jacobian:
+            # J_i = Ad_{T_(i-1)} S_i = (R w_i, p x (R w_i) + R v_i)
+            w = R @ S[:3, i]
+            J[..., :3, i] = w
+            J[..., 3:, i] = np.cross(p, w) + R @ S[3:, i]
+        p = p + _matvec(R, p_j[..., i, :])
+        R = R @ R_j[..., i, :, :]
+    T = None
+    if M is not None:
+        T = np.zeros(batch + (4, 4))
+        T[..., :3, :3] = R @ M[:3, :3]
+        T[..., :3, 3] = p + R @ M[:3, 3]
+        T[..., 3, 3] = 1.0
+    return T, J
+
+
+# --------------------------------------------------------------------------- public API
+
+def fk_space(S_list, M, theta) -> np.ndarray:
+    """Space-frame POE: ``T = exp([S1] th1) ... exp([Sn] thn) M``.
+
+    ``S_list``: ``(6, n)`` screws in the space (base) frame at the home configuration;
+    ``M``: ``(4, 4)`` end-effector pose at ``theta = 0``; ``theta``: ``(n,)`` or ``(N, n)``
+    (rad for revolute, m for prismatic joints). Returns ``(4, 4)`` or ``(N, 4, 4)``:
+    the end-effector frame in the space frame.
+    """
+    S = screw_list(S_list)
+    M = _home(M)
+    th = joint_angles(theta, S.shape[1])
+    return _compose_space(S, th, M, want_jacobian=False)[0]
+
+
+def jacobian_space(S_list, theta) -> np.ndarray:
+    """Space Jacobian ``J_s(theta)``, ``(6, n)`` or ``(N, 6, n)``, with ``V_s = J_s theta_dot``.
+
+    Column 1 is ``S1``; column i is ``Ad(exp([S1] th1) ... exp([S(i-1)] th(i-1))) S_i``:
+    the i-th screw axis moved to where the first i-1 joints have carried it.
+    """
+    S = screw_list(S_list)
+    th = joint_angles(theta, S.shape[1])
+    return _compose_space(S, th, None, want_jacobian=True)[1]
+
+
+def fk_body(B_list, M, theta) -> np.ndarray:
+    """Body-frame POE: ``T = M exp([B1] th1) ... exp([Bn] thn)``; shapes as ``fk_space``.
+
+    ``B_list``: ``(6, n)`` screws expressed in the end-effector frame at home.
+    """
+    B = screw_list(B_list, "B_list")
+    M = _home(M)
+    th = joint_angles(theta, B.shape[1])
+    R_j, p_j = _joint_motions(B, th)
+    batch = th.shape[:-1]
+    R = np.broadcast_to(M[:3, :3], batch + (3, 3))
+    p = np.broadcast_to(M[:3, 3], batch + (3,))
+    for i in range(B.shape[1]):
+        p = p + _matvec(R, p_j[..., i, :])
+        R = R @ R_j[..., i, :, :]
+    T = np.zeros(batch + (4, 4))
+    T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
+    return T
+
+
+def jacobian_body(B_list, theta) -> np.ndarray:
+    """Body Jacobian ``J_b(theta)``, ``(6, n)`` or ``(N, 6, n)``, with ``V_b = J_b theta_dot``.
+
+    Column n is ``Bn``; column i is ``Ad(exp(-[Bn] thn) ... exp(-[B(i+1)] th(i+1))) B_i``.
+    """
+    B = screw_list(B_list, "B_list")
+    th = joint_angles(theta, B.shape[1])
+    R_j, p_j = _joint_motions(B, -th)
+    n = B.shape[1]
+    batch = th.shape[:-1]
+    R = np.broadcast_to(np.eye(3), batch + (3, 3))
+    p = np.zeros(batch + (3,))
+    J = np.empty(batch + (6, n))
+    for i in range(n - 1, -1, -1):
+        w = R @ B[:3, i]
+        J[..., :3, i] = w
+        J[..., 3:, i] = np.cross(p, w) + R @ B[3:, i]
+        # T <- T exp(-[B_i] th_i)
+        p = p + _matvec(R, p_j[..., i, :])
+        R = R @ R_j[..., i, :, :]
+    return J
+
+
+def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
+                frame: str = "space") -> np.ndarray:
+    """Finite-difference Jacobian ``(6, n)`` of any forward-kinematics function.
+
+    ``fk``: maps ``(n,)`` joint values to a ``(4, 4)`` pose. Column i is the twist
+    ``(log(T(theta + h e_i) T^-1) - log(T(theta - h e_i) T^-1)) / 2h`` (space frame) or
+    with ``T^-1 T(.)`` (``frame="body"``): central differences, error O(h^2) ~ 1e-12.
+    """
+    if frame not in ("space", "body"):
+        raise ValueError(f"frame must be 'space' or 'body', got {frame!r}")
+    if not callable(fk):
+        raise TypeError(f"fk must be a function theta -> 4x4 pose, got {type(fk).__name__}")
+    if not (isinstance(h, (int, float)) and 0 < h < 1e-1):
+        raise ValueError(f"h must be a small positive step (e.g. 1e-6), got {h!r}")
+    th = _checks.as_float_array(theta, "theta")
+    if th.ndim != 1:
+        raise ValueError(f"theta must be a 1-D array of joint values, got shape {_checks.shape_str(th.shape)}")
+
+    def pose(x):
+        return _home(fk(x), "fk(theta)")
+
+    T_inv = _inverse(pose(th))
+    J = np.empty((6, th.size))
+    for i in range(th.size):
+        e = np.zeros_like(th)
+        e[i] = h
+        Tp, Tm = pose(th + e), pose(th - e)
+        if frame == "space":
+            dp, dm = Tp @ T_inv, Tm @ T_inv
+        else:
+            dp, dm = T_inv @ Tp, T_inv @ Tm
+        J[:, i] = (_log_se3(dp) - _log_se3(dm)) / (2 * h)
+    return J
+
+
+# --------------------------------------------------------------------------- Chain
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Chain:
+    """A serial open chain described by its space screws and home pose.
+
+    ``S_list``: ``(6, n)`` screws in the base frame at ``theta = 0``; ``M``: ``(4, 4)``
+    home pose of the end-effector frame; ``joint_names``: n names; ``limits``: optional
+    ``(n, 2)`` joint ranges (rad / m). Joint types are read off the screws. Units: metres.
+    """
+
+    S_list: np.ndarray
+    M: np.ndarray
+    joint_names: tuple[str, ...] = ()
+    name: str = "chain"
+    limits: np.ndarray | None = None
+    ee_name: str = "end-effector"
+
+    def __post_init__(self):
+        S = screw_list(self.S_list)
+        M = _home(self.M)
+        n = S.shape[1]
+        names = tuple(self.joint_names) or tuple(f"joint{i + 1}" for i in range(n))
+        if len(names) != n:
+            raise ValueError(f"joint_names has {len(names)} names but S_list has {n} screws")
+        limits = self.limits
+        if limits is not None:
+            limits = _checks.as_float_array(limits, "limits")
+            if limits.shape != (n, 2) or np.any(limits[:, 0] > limits[:, 1]):
+                raise ValueError(f"limits must be an ({n}, 2) array of [lower, upper] rows with "
+                                 f"lower <= upper, got shape {_checks.shape_str(limits.shape)}")
+            limits = limits.copy()
+            limits.setflags(write=False)
+        S, M = S.copy(), M.copy()
+        S.setflags(write=False)
+        M.setflags(write=False)
+        object.__setattr__(self, "S_list", S)
+        object.__setattr__(self, "M", M)
+        object.__setattr__(self, "joint_names", names)
+        object.__setattr__(self, "limits", limits)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.S_list.shape[1]
+
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """'revolute' or 'prismatic' per joint, read off the screws."""
+        w = np.linalg.norm(self.S_list[:3], axis=0)
+        return tuple("revolute" if x > 0.5 else "prismatic" for x in w)
+
+    @property
+    def B_list(self) -> np.ndarray:
+        """Body screws ``B_i = Ad(M^-1) S_i``, ``(6, n)``, in the end-effector frame at home."""
+        return _adjoint(_inverse(self.M)) @ self.S_list
+
+    def fk(self, theta) -> np.ndarray:
+        """End-effector pose(s) in the base frame: ``(4, 4)`` or ``(N, 4, 4)``."""
+        th = joint_angles(theta, self.n)
+        return _compose_space(self.S_list, th, self.M, want_jacobian=False)[0]
+
+    def jacobian(self, theta) -> np.ndarray:
+        """Space Jacobian ``(6, n)`` or ``(N, 6, n)``."""
+        th = joint_angles(theta, self.n)
+        return _compose_space(self.S_list, th, None, want_jacobian=True)[1]
+
+    def fk_and_jacobian(self, theta):
+        """Both in one pass: ``(T, J_s)``."""
+        th = joint_angles(theta, self.n)
+        return _compose_space(self.S_list, th, self.M, want_jacobian=True)
+
+    def jacobian_body(self, theta) -> np.ndarray:
+        """Body Jacobian ``(6, n)`` or ``(N, 6, n)`` in the end-effector frame."""
+        return jacobian_body(self.B_list, theta)
+
+    def joint_frames(self, theta) -> np.ndarray:
+        """Where each joint axis is at ``theta``: ``(n, 2, 3)`` rows of (point on axis, direction).
+
+        Used for drawing. The point is the image of the home point closest to the
+        base origin (``q = omega x v`` for revolute joints), the direction the moved axis.
+        """
+        th = joint_angles(theta, self.n)
+        if th.ndim != 1:
+            raise ValueError("joint_frames takes a single configuration of shape (n,)")
+        R_j, p_j = _joint_motions(self.S_list, th)
+        R, p = np.eye(3), np.zeros(3)
+        out = np.empty((self.n, 2, 3))
+        for i in range(self.n):
+            w, v = self.S_list[:3, i], self.S_list[3:, i]
+            revolute = np.linalg.norm(w) > 0.5
+            q = np.cross(w, v) if revolute else np.zeros(3)
+            d = w if revolute else v
+            out[i, 0] = R @ q + p
+            out[i, 1] = R @ d
+            p = p + R @ p_j[i]
+            R = R @ R_j[i]
+        return out
+
+    def __repr__(self) -> str:
+        rows = [f"Chain {self.name!r}: {self.n} joints, end effector {self.ee_name!r}",
+                "  joint            type        omega                      v"]
+        for i, (nm, tp) in enumerate(zip(self.joint_names, self.joint_types)):
+            w = np.array2string(self.S_list[:3, i], precision=4, suppress_small=True, sign=" ")
+            v = np.array2string(self.S_list[3:, i], precision=4, suppress_small=True, sign=" ")
+            rows.append(f"  {nm:<16} {tp:<11} {w:<26} {v}")
+        rows.append("  M =")
+        rows += ["    " + line for line in
+                 np.array2string(self.M, precision=4, suppress_small=True, sign=" ").splitlines()]
+        return "\n".join(rows)
+

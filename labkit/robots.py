@@ -1,0 +1,102 @@
+"""The robots of Lab 2 as :class:`~labkit.chain.Chain` objects.
+
+Textbook arms (Lynch & Park, *Modern Robotics*) are written down here from their
+figures; the real arms are read from their published descriptions: the SO-ARM 101
+from its URDF (:mod:`labkit.urdf`) and the UR5e from its MuJoCo Menagerie model
+(:mod:`labkit.sim`). Lengths in metres (textbook arms: in units of L).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from labkit import _checks
+from labkit.chain import Chain, joint_angles
+from labkit.lie import rot_x, rot_z
+
+__all__ = ["three_r", "six_r", "rrprrr", "rrprrr_jacobian"]
+
+
+def _length(x, name: str) -> float:
+    val = float(_checks.as_float_array(x, name))
+    if val <= 0:
+        raise ValueError(f"{name} must be a positive length, got {val}")
+    return val
+
+
+def three_r(L1: float = 1.0, L2: float = 1.0) -> Chain:
+    """The 3R spatial arm of MR Example 4.1.
+
+    Joint 1 about z through the origin, joint 2 about -y through (L1, 0, 0), joint 3
+    about x through (L1, 0, -L2); the tool frame sits at joint 3 rotated +90 deg about y.
+    """
+    L1, L2 = _length(L1, "L1"), _length(L2, "L2")
+    S = np.array([[0, 0, 1, 0, 0, 0],
+                  [0, -1, 0, 0, 0, -L1],
+                  [1, 0, 0, 0, -L2, 0]], dtype=float).T
+    M = np.array([[0, 0, 1, L1], [0, 1, 0, 0], [-1, 0, 0, -L2], [0, 0, 0, 1]], dtype=float)
+    return Chain(S, M, ("joint1", "joint2", "joint3"), name="3R (MR Ex. 4.1)")
+
+
+def six_r(L: float = 1.0) -> Chain:
+    """The 6R spatial open chain of MR Example 4.3 (all joints at zero: arm along +y)."""
+    L = _length(L, "L")
+    S = np.array([[0, 0, 1, 0, 0, 0],
+                  [0, 1, 0, 0, 0, 0],
+                  [-1, 0, 0, 0, 0, 0],
+                  [-1, 0, 0, 0, 0, L],
+                  [-1, 0, 0, 0, 0, 2 * L],
+                  [0, 1, 0, 0, 0, 0]], dtype=float).T
+    M = np.array([[1, 0, 0, 0], [0, 1, 0, 3 * L], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    return Chain(S, M, tuple(f"joint{i}" for i in range(1, 7)), name="6R (MR Ex. 4.3)")
+
+
+def rrprrr(L1: float = 1.0, L2: float = 1.0) -> Chain:
+    """MR Example 5.3 (RRPRRR) written as home screws.
+
+    At theta = 0 the prismatic joint points along +y from (0, 0, L1) and the wrist
+    centre is q_w = (0, L2, L1). The end-effector frame chosen here is at the wrist
+    centre with the base orientation: M = [I, q_w]. (The example only asks for the
+    Jacobian, which does not depend on M.)
+    """
+    L1, L2 = _length(L1, "L1"), _length(L2, "L2")
+    S = np.array([[0, 0, 1, 0, 0, 0],
+                  [-1, 0, 0, 0, -L1, 0],
+                  [0, 0, 0, 0, 1, 0],
+                  [0, 0, 1, L2, 0, 0],
+                  [-1, 0, 0, 0, -L1, L2],
+                  [0, 1, 0, -L1, 0, 0]], dtype=float).T
+    M = np.eye(4)
+    M[:3, 3] = (0.0, L2, L1)
+    return Chain(S, M, tuple(f"joint{i}" for i in range(1, 7)), name="RRPRRR (MR Ex. 5.3)")
+
+
+def rrprrr_jacobian(theta, L1: float = 1.0, L2: float = 1.0) -> np.ndarray:
+    """The hand-derived space Jacobian of MR Example 5.3, ``(6, 6)``, from its geometry.
+
+    Each column is built from where the joint axis is at ``theta`` (rad, joint 3 in m):
+    revolute ``(w, -w x q)``, prismatic ``(0, d)``. This is deliberately *not* the
+    adjoint recursion, so it can check :func:`labkit.chain.jacobian_space`.
+    """
+    L1, L2 = _length(L1, "L1"), _length(L2, "L2")
+    th = joint_angles(theta, 6)
+    if th.ndim != 1:
+        raise ValueError("rrprrr_jacobian takes one configuration, shape (6,)")
+    t1, t2, t3, t4, t5, _ = th
+    R02 = rot_z(t1) @ rot_x(-t2)
+    q1 = np.zeros(3)
+    q2 = np.array([0.0, 0.0, L1])
+    q_w = q2 + R02 @ np.array([0.0, L2 + t3, 0.0])
+    w1 = np.array([0.0, 0.0, 1.0])
+    w2 = rot_z(t1) @ np.array([-1.0, 0.0, 0.0])
+    d3 = R02 @ np.array([0.0, 1.0, 0.0])
+    w4 = R02 @ np.array([0.0, 0.0, 1.0])
+    w5 = R02 @ rot_z(t4) @ np.array([-1.0, 0.0, 0.0])
+    w6 = R02 @ rot_z(t4) @ rot_x(-t5) @ np.array([0.0, 1.0, 0.0])
+
+    def revolute(w, q):
+        return np.concatenate([w, -np.cross(w, q)])
+
+    cols = [revolute(w1, q1), revolute(w2, q2), np.concatenate([np.zeros(3), d3]),
+            revolute(w4, q_w), revolute(w5, q_w), revolute(w6, q_w)]
+    return np.column_stack(cols)
