@@ -89,50 +89,76 @@ def _home(M, name: str = "M") -> np.ndarray:
 
 # --------------------------------------------------------------------------- kernels
 
-def _joint_motions(S: np.ndarray, th: np.ndarray):
-    """Rotations ``(..., n, 3, 3)`` and translations ``(..., n, 3)`` of ``exp([S_i] th_i)``.
+def _joint_constants(S: np.ndarray):
+    """Per-joint constants: ``K = [w]`` and ``K^2`` ``(n, 3, 3)``, and ``V = [v, Kv, K^2 v, w]`` ``(n, 3, 4)``.
 
-    With K = [omega] (unit or zero), R = I + sin K + (1 - cos) K^2 and
-    p = th v + (1 - cos) K v + (th - sin) K^2 v, so the per-joint constants are
-    computed once and each pose costs a few multiply-adds.
+    For a unit or zero ``w``, ``exp([S] t)`` has ``R = I + sin(t) K + (1 - cos t) K^2`` and
+    ``p = t v + (1 - cos t) K v + (t - sin t) K^2 v``. Multiplying the running rotation by
+    these constants once per joint (a BLAS call over the whole batch) gives every term
+    needed for the next pose and the next Jacobian column.
     """
-    w, v = S[:3].T, S[3:].T                               # (n, 3)
-    K = _skew(w)                                          # (n, 3, 3)
+    w, v = S[:3].T, S[3:].T                                   # (n, 3)
+    K = _skew(w)
     K2 = K @ K
-    Kv = np.einsum("nij,nj->ni", K, v)
-    K2v = np.einsum("nij,nj->ni", K2, v)
-    s, c1 = np.sin(th), 1 - np.cos(th)
-    R = np.eye(3) + s[..., None, None] * K + c1[..., None, None] * K2
-    p = th[..., None] * v + c1[..., None] * Kv + (th - s)[..., None] * K2v
-    return R, p
+    V = np.stack([v, (K @ v[..., None])[..., 0], (K2 @ v[..., None])[..., 0], w], axis=-1)
+    return K, K2, V
 
 
-def _matvec(R: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return (R @ x[..., None])[..., 0]
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # np.cross carries per-call overhead that dominates for (N, 3) batches.
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _walk(S: np.ndarray, th: np.ndarray, R0: np.ndarray | None, p0: np.ndarray | None,
+          order, want_jacobian: bool):
+    """Multiply ``T0 exp([S_i] th_i)`` for i in ``order``, returning ``(R, p, J)``.
+
+    ``R0 = None`` means the identity (and ``p0 = None`` the origin). With
+    ``want_jacobian`` column i of J is ``Ad_T S_i`` for the T accumulated *before*
+    joint i: ``(R w_i, p x R w_i + R v_i)``.
+    """
+    K, K2, V = _joint_constants(S)
+    # Joint-major copies so that each joint's values are one contiguous (N,) run.
+    thT = np.ascontiguousarray(np.moveaxis(th, -1, 0))[..., None]
+    sT, cT = np.sin(thT), 1 - np.cos(thT)
+    batch = th.shape[:-1]
+    R, p = R0, (np.zeros(batch + (3,)) if p0 is None else p0)
+    J = np.empty(batch + (6, S.shape[1])) if want_jacobian else None
+    for i in order:
+        if R is None:
+            RK, RK2, RV = K[i], K2[i], np.broadcast_to(V[i], batch + (3, 4))
+        else:
+            R2 = R.reshape(-1, 3)                # rows of every R in the batch, for BLAS
+            RK = (R2 @ K[i]).reshape(R.shape)
+            RK2 = (R2 @ K2[i]).reshape(R.shape)
+            RV = (R2 @ V[i]).reshape(batch + (3, 4))
+        RVt = np.moveaxis(RV, -1, 0)             # R v, R K v, R K^2 v, R w: each (..., 3)
+        if want_jacobian:
+            J[..., :3, i] = RVt[3]
+            J[..., 3:, i] = _cross(p, RVt[3]) + RVt[0]
+        si, ci, ti = sT[i], cT[i], thT[i]
+        p = p + ti * RVt[0] + ci * RVt[1] + (ti - si) * RVt[2]
+        step = si[..., None] * RK + ci[..., None] * RK2
+        R = (np.eye(3) if R is None else R) + step
+    if R is None:
+        R = np.broadcast_to(np.eye(3), batch + (3, 3))
+    return R, p, J
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
+    return T
 
 
 def _compose_space(S: np.ndarray, th: np.ndarray, M: np.ndarray | None, want_jacobian: bool):
-    """Walk the chain base to tip, returning (T, J_s); either may be None."""
-    R_j, p_j = _joint_motions(S, th)
-    n = S.shape[1]
-    batch = th.shape[:-1]
-    R = np.broadcast_to(np.eye(3), batch + (3, 3))
-    p = np.zeros(batch + (3,))
-    J = np.empty(batch + (6, n)) if want_jacobian else None
-    for i in range(n):
-        if want_jacobian:
-            # J_i = Ad_{T_(i-1)} S_i = (R w_i, p x (R w_i) + R v_i)
-            w = R @ S[:3, i]
-            J[..., :3, i] = w
-            J[..., 3:, i] = np.cross(p, w) + R @ S[3:, i]
-        p = p + _matvec(R, p_j[..., i, :])
-        R = R @ R_j[..., i, :, :]
-    T = None
-    if M is not None:
-        T = np.zeros(batch + (4, 4))
-        T[..., :3, :3] = R @ M[:3, :3]
-        T[..., :3, 3] = p + R @ M[:3, 3]
-        T[..., 3, 3] = 1.0
+    """Walk the chain base to tip, returning ``(T, J_s)``; T is None when M is None."""
+    R, p, J = _walk(S, th, None, None, range(S.shape[1]), want_jacobian)
+    T = None if M is None else _pose(R @ M[:3, :3], p + R @ M[:3, 3])
     return T, J
 
 
@@ -171,16 +197,11 @@ def fk_body(B_list, M, theta) -> np.ndarray:
     B = screw_list(B_list, "B_list")
     M = _home(M)
     th = joint_angles(theta, B.shape[1])
-    R_j, p_j = _joint_motions(B, th)
     batch = th.shape[:-1]
-    R = np.broadcast_to(M[:3, :3], batch + (3, 3))
-    p = np.broadcast_to(M[:3, 3], batch + (3,))
-    for i in range(B.shape[1]):
-        p = p + _matvec(R, p_j[..., i, :])
-        R = R @ R_j[..., i, :, :]
-    T = np.zeros(batch + (4, 4))
-    T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
-    return T
+    R0 = np.broadcast_to(M[:3, :3], batch + (3, 3))
+    p0 = np.broadcast_to(M[:3, 3], batch + (3,))
+    R, p, _ = _walk(B, th, R0, p0, range(B.shape[1]), want_jacobian=False)
+    return _pose(R, p)
 
 
 def jacobian_body(B_list, theta) -> np.ndarray:
@@ -190,20 +211,9 @@ def jacobian_body(B_list, theta) -> np.ndarray:
     """
     B = screw_list(B_list, "B_list")
     th = joint_angles(theta, B.shape[1])
-    R_j, p_j = _joint_motions(B, -th)
-    n = B.shape[1]
-    batch = th.shape[:-1]
-    R = np.broadcast_to(np.eye(3), batch + (3, 3))
-    p = np.zeros(batch + (3,))
-    J = np.empty(batch + (6, n))
-    for i in range(n - 1, -1, -1):
-        w = R @ B[:3, i]
-        J[..., :3, i] = w
-        J[..., 3:, i] = np.cross(p, w) + R @ B[3:, i]
-        # T <- T exp(-[B_i] th_i)
-        p = p + _matvec(R, p_j[..., i, :])
-        R = R @ R_j[..., i, :, :]
-    return J
+    # Walking tip to base with exp(-[B_i] th_i) accumulates exactly the transforms
+    # whose adjoints the columns need.
+    return _walk(B, -th, None, None, range(B.shape[1] - 1, -1, -1), want_jacobian=True)[2]
 
 
 def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
@@ -326,18 +336,15 @@ class Chain:
         th = joint_angles(theta, self.n)
         if th.ndim != 1:
             raise ValueError("joint_frames takes a single configuration of shape (n,)")
-        R_j, p_j = _joint_motions(self.S_list, th)
-        R, p = np.eye(3), np.zeros(3)
         out = np.empty((self.n, 2, 3))
         for i in range(self.n):
+            # The transform that carries axis i is the product of the joints before it.
+            R, p, _ = _walk(self.S_list, th, None, None, range(i), want_jacobian=False)
             w, v = self.S_list[:3, i], self.S_list[3:, i]
             revolute = np.linalg.norm(w) > 0.5
             q = np.cross(w, v) if revolute else np.zeros(3)
-            d = w if revolute else v
             out[i, 0] = R @ q + p
-            out[i, 1] = R @ d
-            p = p + R @ p_j[i]
-            R = R @ R_j[i]
+            out[i, 1] = R @ (w if revolute else v)
         return out
 
     def __repr__(self) -> str:

@@ -1,0 +1,104 @@
+"""What the first cell of every lab notebook calls.
+
+Every notebook opens with the same setup cell (``SETUP_CELL``). On Colab it
+installs labkit from ``INSTALL_SOURCE``; everywhere it then calls :func:`setup`,
+which picks a headless OpenGL backend, sets numpy's print options and reports
+what it found in one line. The cell text lives here, in one place:
+``python3 lab.py sync-notebooks`` rewrites the cell in every source notebook,
+and a test checks that they agree.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+
+#: Where Colab installs labkit from. Point it at your course repository and tag,
+#: then run ``python3 lab.py sync-notebooks`` and regenerate the release.
+REPOSITORY = "https://github.com/robotics-lab/lab2-kinematics"
+REVISION = "main"
+INSTALL_SOURCE = f"labkit @ git+{REPOSITORY}@{REVISION}"
+
+SETUP_CELL = f"""\
+# Setup: on Colab this installs labkit; locally it does nothing heavy.
+import sys
+if "google.colab" in sys.modules:
+    %pip install -q "{INSTALL_SOURCE}"
+import labkit.notebook
+labkit.notebook.setup()"""
+
+
+def colab_badge(path: str) -> str:
+    """Markdown for an 'Open in Colab' badge of a notebook at ``path`` in the repository."""
+    owner_repo = REPOSITORY.removeprefix("https://github.com/")
+    url = f"https://colab.research.google.com/github/{owner_repo}/blob/{REVISION}/{path}"
+    return f"[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)]({url})"
+
+
+def in_colab() -> bool:
+    """True inside a Google Colab runtime."""
+    return "google.colab" in sys.modules
+
+
+def has_nvidia_gpu() -> bool:
+    """True when an NVIDIA device node is present (Colab GPU runtimes, CUDA machines)."""
+    return os.path.exists("/dev/nvidia0") or shutil.which("nvidia-smi") is not None
+
+
+def print_options() -> dict:
+    """numpy print options every notebook uses: 4 decimals, no scientific noise for tiny values."""
+    return dict(precision=4, suppress=True, linewidth=110, floatmode="fixed", sign=" ")
+
+
+@dataclass(frozen=True)
+class SetupInfo:
+    """What :func:`setup` found; printed as one line."""
+
+    version: str
+    mode: str
+    gl: str | None
+    software_gl: bool
+    colab: bool
+    gpu: bool
+
+    def __str__(self) -> str:
+        if self.gl is None:
+            gl = "none (kinematics only; rendering will say what to install)"
+        else:
+            gl = self.gl + (" (CPU, fast render preset)" if self.software_gl else " (GPU)")
+        where = "Colab" if self.colab else "local"
+        return f"labkit {self.version} | {where} | mode: {self.mode} | OpenGL: {gl}"
+
+
+def _colab_install_gl() -> None:
+    """On a Colab CPU runtime, install Mesa's OSMesa so rendering still works."""
+    if shutil.which("apt-get") is None:
+        return
+    subprocess.run(["apt-get", "-qq", "install", "-y", "libosmesa6", "libegl1"],
+                   check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def setup(verbose: bool = True) -> SetupInfo:
+    """Prepare a notebook: OpenGL backend, numpy printing, a one-line report.
+
+    Safe to call more than once and on machines without any GPU or display:
+    when no OpenGL backend works, kinematics still runs and only rendering
+    raises, naming the packages to install.
+    """
+    import numpy as np
+
+    import labkit
+    from labkit import gl, mode
+
+    colab, gpu = in_colab(), has_nvidia_gpu()
+    if colab and not gpu and not gl.probe_available():
+        _colab_install_gl()
+    gl.ensure_configured()
+    np.set_printoptions(**print_options())
+    info = SetupInfo(labkit.__version__, mode.run_mode(), gl.backend(), gl.is_software(), colab, gpu)
+    if verbose:
+        print(info)
+    return info
