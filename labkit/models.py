@@ -26,7 +26,8 @@ import socket
 import threading
 
 __all__ = ["ModelUnavailableError", "menagerie_dir", "menagerie_xml", "load_menagerie",
-           "so101_urdf_path", "cache_dir", "SO_ARM100_COMMIT", "SO101_URDF_SHA256"]
+           "so101_urdf_path", "cache_dir", "prefetch", "LAB_MENAGERIE_MODELS", "SO_ARM100_COMMIT",
+           "SO101_URDF_SHA256"]
 
 #: Commit of TheRobotStudio/SO-ARM100 whose ``Simulation/SO101/so101_new_calib.urdf`` the lab uses.
 SO_ARM100_COMMIT = "fda892cba81032c46c40976a48c9ceadbf40a9ca"
@@ -65,6 +66,8 @@ def _probe_target(url: str) -> tuple[str, int]:
 
 def _unreachable(url: str, timeout: float = PROBE_TIMEOUT) -> str | None:
     """``None`` when the host of ``url`` accepts a TCP connection, else why not (one line)."""
+    if url.startswith("file:"):
+        return None  # a local mirror: nothing to probe
     host, port = _probe_target(url)
     if not host:
         return f"{url!r} has no host name"
@@ -99,7 +102,7 @@ def _unreachable(url: str, timeout: float = PROBE_TIMEOUT) -> str | None:
 # --------------------------------------------------------------------------- Menagerie
 
 def _menagerie_advice(name: str, cache) -> str:
-    return (f"Looked in the Menagerie cache {cache.dir} (set by MENAGERIE_CACHE_DIR); "
+    return (f"Looked in the Menagerie cache {cache.dir} (MENAGERIE_CACHE_DIR overrides it); "
             f"MENAGERIE_ROOT is {'set to ' + str(cache.root) if cache.root else 'not set'}.\n"
             "Two ways out:\n"
             f"  1. go online once and call this again: the model is then cached and works offline;\n"
@@ -115,8 +118,11 @@ def _robot(name: str):
     try:
         return mm.get(name)
     except mm.UnknownRobotError as exc:
-        raise ModelUnavailableError(f"MuJoCo Menagerie has no model {name!r}: {exc} "
-                                    "(names are listed by mujoco_menagerie.names())") from None
+        # A wrong name, not a missing download: suggest names instead of network advice.
+        similar = [n for n in mm.names() if name.lower() in n.lower()][:5]
+        hint = f" Names containing {name!r}: {', '.join(similar)}." if similar else ""
+        raise ModelUnavailableError(f"MuJoCo Menagerie has no model {name!r}: {exc}{hint} "
+                                    "All names: mujoco_menagerie.names() (no network needed).") from None
 
 
 def menagerie_dir(name: str) -> pathlib.Path:
@@ -211,7 +217,7 @@ def so101_urdf_path() -> pathlib.Path:
     if path.is_file() and _sha256(path) == SO101_URDF_SHA256:
         return path
     url = f"{_SO_ARM100_RAW}/{SO_ARM100_COMMIT}/{_SO101_URDF_REL}"
-    where = f"the labkit cache {folder} (set by LABKIT_CACHE_DIR); LABKIT_SO_ARM100_ROOT is not set"
+    where = f"the labkit cache {folder} (LABKIT_CACHE_DIR overrides it); LABKIT_SO_ARM100_ROOT is not set"
     why = _unreachable(url)
     if why is not None:
         raise ModelUnavailableError(f"the SO-ARM 101 URDF is not cached and cannot be downloaded from "
@@ -231,3 +237,39 @@ def _sha256(path: pathlib.Path) -> str:
     import hashlib
 
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+#: The Menagerie models the lab uses.
+LAB_MENAGERIE_MODELS = ("robotstudio_so101", "universal_robots_ur5e")
+
+
+def prefetch(verbose: bool = True) -> dict[str, pathlib.Path]:
+    """Make every model the lab needs available now (download once, or find the local copies).
+
+    Returns ``{name: path}``. Raises :class:`ModelUnavailableError` for the first model
+    that cannot be had, with the ways out in its message.
+    """
+    found = {name: menagerie_dir(name) for name in LAB_MENAGERIE_MODELS}
+    found["so101_new_calib.urdf"] = so101_urdf_path()
+    if verbose:
+        for name, path in found.items():
+            print(f"  model {name:<24} {path}")
+    return found
+
+
+def _main(argv: list[str]) -> int:
+    if argv != ["prefetch"]:
+        print("usage: python -m labkit.models prefetch")
+        return 2
+    try:
+        prefetch()
+    except ModelUnavailableError as exc:
+        print(f"error: {exc}")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(_main(sys.argv[1:]))

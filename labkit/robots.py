@@ -14,7 +14,7 @@ from labkit import _checks
 from labkit.chain import Chain, joint_angles
 from labkit.lie import rot_x, rot_z
 
-__all__ = ["three_r", "six_r", "rrprrr", "rrprrr_jacobian"]
+__all__ = ["three_r", "six_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e"]
 
 
 def _length(x, name: str) -> float:
@@ -100,3 +100,40 @@ def rrprrr_jacobian(theta, L1: float = 1.0, L2: float = 1.0) -> np.ndarray:
     cols = [revolute(w1, q1), revolute(w2, q2), np.concatenate([np.zeros(3), d3]),
             revolute(w4, q_w), revolute(w5, q_w), revolute(w6, q_w)]
     return np.column_stack(cols)
+
+
+# --------------------------------------------------------------------------- real arms
+
+def so101(exact: bool = False) -> Chain:
+    """SO-ARM 101 arm (5 revolute joints) from its URDF ``so101_new_calib.urdf``, in metres.
+
+    Joints shoulder_pan, shoulder_lift, elbow_flex, wrist_flex, wrist_roll, from
+    ``base_link`` (space frame) to ``gripper_link`` (end effector; body ``gripper`` in the
+    MJCF); the jaw joint ``gripper`` is not part of the chain. The file comes from
+    :func:`labkit.models.so101_urdf_path` (cached download or ``LABKIT_SO_ARM100_ROOT``).
+
+    The URDF's angles are rounded (``1.5708`` for pi/2, ``3.14159`` for pi), which moves
+    screws and ``M`` by ~1e-5; ``exact=True`` snaps rpy values within 1e-4 rad of a
+    multiple of pi/2 to the exact multiple.
+    """
+    from labkit.models import so101_urdf_path
+    from labkit.urdf import chain_from_urdf
+
+    if not isinstance(exact, bool):
+        raise TypeError(f"exact must be True or False, got {exact!r}")
+    label = "SO-ARM 101 (URDF, rpy snapped to multiples of pi/2)" if exact else "SO-ARM 101 (URDF)"
+    return chain_from_urdf(so101_urdf_path(), "base_link", "gripper_link", name=label, snap_angles=exact)
+
+
+def ur5e() -> Chain:
+    """UR5e (6 revolute joints) read off the MuJoCo Menagerie model ``universal_robots_ur5e``.
+
+    Space frame: MuJoCo's world frame (the model's ``base`` body sits at the world origin
+    but is turned 180 deg about z, so the world x/y axes are the negated base x/y axes);
+    end effector: site ``attachment_site`` on ``wrist_3_link`` (the tool flange). Metres.
+    """
+    from labkit.models import load_menagerie
+    from labkit.sim import chain_from_model
+
+    return chain_from_model(load_menagerie("universal_robots_ur5e"), ee_site="attachment_site",
+                            name="UR5e (MuJoCo Menagerie)")
