@@ -50,7 +50,7 @@ def screw_list(S_list, name: str = "S_list") -> np.ndarray:
     if arr.ndim != 2 or arr.shape[0] != 6:
         hint = ""
         if arr.ndim == 2 and arr.shape[1] == 6:
-            hint = " It looks like the screws are rows: pass S_list.T (screws as columns)."
+            hint = f" It looks like the screws are rows: pass {name}.T (screws as columns)."
         raise ValueError(f"{name} must be a 6 x n array with one screw (omega, v) per column, "
                          f"got shape {_checks.shape_str(arr.shape)}.{hint}")
     if arr.shape[1] == 0:
@@ -114,38 +114,96 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _walk(S: np.ndarray, th: np.ndarray, R0: np.ndarray | None, p0: np.ndarray | None,
-          order, want_jacobian: bool):
+          order, want_jacobian: bool, consts=None):
     """Multiply ``T0 exp([S_i] th_i)`` for i in ``order``, returning ``(R, p, J)``.
 
-    ``R0 = None`` means the identity (and ``p0 = None`` the origin). With
-    ``want_jacobian`` column i of J is ``Ad_T S_i`` for the T accumulated *before*
-    joint i: ``(R w_i, p x R w_i + R v_i)``.
+    ``R0 = None`` means the identity (and ``p0 = None`` the origin); ``R0``/``p0`` are
+    single ``(3, 3)``/``(3,)`` values. With ``want_jacobian`` column i of J is
+    ``Ad_T S_i`` for the T accumulated *before* joint i: ``(R w_i, p x R w_i + R v_i)``.
+    ``consts``: ``_joint_constants(S)`` when already known. Shapes follow ``th``:
+    ``(..., 3, 3)``, ``(..., 3)``, ``(..., 6, n)``.
     """
-    K, K2, V = _joint_constants(S)
-    # Joint-major copies so that each joint's values are one contiguous (N,) run.
-    thT = np.ascontiguousarray(np.moveaxis(th, -1, 0))[..., None]
-    sT, cT = np.sin(thT), 1 - np.cos(thT)
-    batch = th.shape[:-1]
-    R, p = R0, (np.zeros(batch + (3,)) if p0 is None else p0)
-    J = np.empty(batch + (6, S.shape[1])) if want_jacobian else None
+    K, K2, V = _joint_constants(S) if consts is None else consts
+    if th.ndim == 1:
+        return _walk_one(K, K2, V, th, R0, p0, order, want_jacobian)
+    batch, n = th.shape[:-1], th.shape[-1]
+    R, p, J = _walk_batch(K, K2, V, th.reshape(-1, n), R0, p0, order, want_jacobian)
+    R = np.moveaxis(R, -1, 0).reshape(batch + (3, 3))
+    p = np.moveaxis(p, -1, 0).reshape(batch + (3,))
+    if J is not None:
+        J = np.moveaxis(J, -1, 0).reshape(batch + (6, n))
+    return R, p, J
+
+
+def _rotate_rows(R: np.ndarray, x) -> np.ndarray:
+    """``R x`` in batch-last layout: ``R`` (3, 3, N), ``x`` (3,) constant or (3, N); zeros skipped."""
+    out = np.zeros(R.shape[1:]) if np.ndim(x) == 1 else np.zeros_like(x)
+    for j in range(3):
+        if np.ndim(x) == 1 and x[j] == 0:
+            continue
+        out += R[:, j] * x[j]
+    return out
+
+
+def _walk_batch(K, K2, V, th, R0, p0, order, want_jacobian: bool):
+    """``_walk`` over ``th`` of shape (N, n), in batch-last layout.
+
+    Every entry of R and p is a contiguous (N,) row, so each scalar formula is one
+    vectorised multiply-add over the batch, and the entries that the joint's
+    constant K, K^2 leave at zero (most of them for axis-aligned joints) are skipped.
+    Returns R (3, 3, N), p (3, N), J (6, n, N) or None.
+    """
+    N = th.shape[0]
+    t = np.ascontiguousarray(th.T)
+    s, c1 = np.sin(t), 1 - np.cos(t)
+    d = t - s
+    R = np.empty((3, 3, N))
+    R[...] = (np.eye(3) if R0 is None else R0)[..., None]
+    p = np.zeros((3, N))
+    if p0 is not None:
+        p += np.asarray(p0)[:, None]
+    J = np.empty((6, th.shape[1], N)) if want_jacobian else None
     for i in order:
-        if R is None:
-            RK, RK2, RV = K[i], K2[i], np.broadcast_to(V[i], batch + (3, 4))
-        else:
-            R2 = R.reshape(-1, 3)                # rows of every R in the batch, for BLAS
-            RK = (R2 @ K[i]).reshape(R.shape)
-            RK2 = (R2 @ K2[i]).reshape(R.shape)
-            RV = (R2 @ V[i]).reshape(batch + (3, 4))
-        RVt = np.moveaxis(RV, -1, 0)             # R v, R K v, R K^2 v, R w: each (..., 3)
         if want_jacobian:
-            J[..., :3, i] = RVt[3]
-            J[..., 3:, i] = _cross(p, RVt[3]) + RVt[0]
-        si, ci, ti = sT[i], cT[i], thT[i]
-        p = p + ti * RVt[0] + ci * RVt[1] + (ti - si) * RVt[2]
-        step = si[..., None] * RK + ci[..., None] * RK2
-        R = (np.eye(3) if R is None else R) + step
-    if R is None:
-        R = np.broadcast_to(np.eye(3), batch + (3, 3))
+            w = _rotate_rows(R, V[i, :, 3])
+            J[:3, i] = w
+            J[3, i] = p[1] * w[2] - p[2] * w[1]
+            J[4, i] = p[2] * w[0] - p[0] * w[2]
+            J[5, i] = p[0] * w[1] - p[1] * w[0]
+            J[3:, i] += _rotate_rows(R, V[i, :, 0])
+        # p <- p + R p_i,  p_i = t v + (1 - cos) K v + (t - sin) K^2 v
+        p += _rotate_rows(R, t[i] * V[i, :, 0, None] + c1[i] * V[i, :, 1, None] + d[i] * V[i, :, 2, None])
+        # R <- R (I + sin K + (1 - cos) K^2), one (j, b) entry of the bracket at a time
+        R_next = R.copy()
+        for j in range(3):
+            for b in range(3):
+                k, k2 = K[i, j, b], K2[i, j, b]
+                if k == 0 and k2 == 0:
+                    continue
+                R_next[:, b] += R[:, j] * (k * s[i] + k2 * c1[i])
+        R = R_next
+    return R, p, J
+
+
+def _walk_one(K, K2, V, th, R0, p0, order, want_jacobian: bool):
+    """``_walk`` for a single configuration: all joint motions at once, then n small products.
+
+    The batch kernel's per-joint array bookkeeping costs more than the arithmetic
+    for one pose; this path keeps single calls (grading, finite differences) cheap.
+    """
+    s, c1 = np.sin(th), 1 - np.cos(th)
+    R_j = np.eye(3) + s[:, None, None] * K + c1[:, None, None] * K2
+    p_j = th[:, None] * V[..., 0] + c1[:, None] * V[..., 1] + (th - s)[:, None] * V[..., 2]
+    R = np.eye(3) if R0 is None else R0
+    p = np.zeros(3) if p0 is None else p0
+    J = np.empty((6, th.shape[0])) if want_jacobian else None
+    for i in order:
+        if want_jacobian:
+            w = R @ V[i, :, 3]
+            J[:3, i] = w
+            J[3:, i] = _cross(p, w) + R @ V[i, :, 0]
+        p = p + R @ p_j[i]
+        R = R @ R_j[i]
     return R, p, J
 
 
@@ -155,9 +213,10 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     return T
 
 
-def _compose_space(S: np.ndarray, th: np.ndarray, M: np.ndarray | None, want_jacobian: bool):
+def _compose_space(S: np.ndarray, th: np.ndarray, M: np.ndarray | None, want_jacobian: bool,
+                   consts=None):
     """Walk the chain base to tip, returning ``(T, J_s)``; T is None when M is None."""
-    R, p, J = _walk(S, th, None, None, range(S.shape[1]), want_jacobian)
+    R, p, J = _walk(S, th, None, None, range(S.shape[1]), want_jacobian, consts)
     T = None if M is None else _pose(R @ M[:3, :3], p + R @ M[:3, 3])
     return T, J
 
@@ -197,10 +256,7 @@ def fk_body(B_list, M, theta) -> np.ndarray:
     B = screw_list(B_list, "B_list")
     M = _home(M)
     th = joint_angles(theta, B.shape[1])
-    batch = th.shape[:-1]
-    R0 = np.broadcast_to(M[:3, :3], batch + (3, 3))
-    p0 = np.broadcast_to(M[:3, 3], batch + (3,))
-    R, p, _ = _walk(B, th, R0, p0, range(B.shape[1]), want_jacobian=False)
+    R, p, _ = _walk(B, th, M[:3, :3], M[:3, 3], range(B.shape[1]), want_jacobian=False)
     return _pose(R, p)
 
 
@@ -273,7 +329,11 @@ class Chain:
         S = screw_list(self.S_list)
         M = _home(self.M)
         n = S.shape[1]
+        if isinstance(self.joint_names, str):
+            raise TypeError("joint_names must be a sequence of names, one per joint, not a single string")
         names = tuple(self.joint_names) or tuple(f"joint{i + 1}" for i in range(n))
+        if not all(isinstance(nm, str) for nm in names):
+            raise TypeError("joint_names must all be strings")
         if len(names) != n:
             raise ValueError(f"joint_names has {len(names)} names but S_list has {n} screws")
         limits = self.limits
@@ -291,6 +351,7 @@ class Chain:
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "joint_names", names)
         object.__setattr__(self, "limits", limits)
+        object.__setattr__(self, "_consts", _joint_constants(S))
 
     @property
     def n(self) -> int:
@@ -311,17 +372,17 @@ class Chain:
     def fk(self, theta) -> np.ndarray:
         """End-effector pose(s) in the base frame: ``(4, 4)`` or ``(N, 4, 4)``."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, self.M, want_jacobian=False)[0]
+        return _compose_space(self.S_list, th, self.M, False, self._consts)[0]
 
     def jacobian(self, theta) -> np.ndarray:
         """Space Jacobian ``(6, n)`` or ``(N, 6, n)``."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, None, want_jacobian=True)[1]
+        return _compose_space(self.S_list, th, None, True, self._consts)[1]
 
     def fk_and_jacobian(self, theta):
         """Both in one pass: ``(T, J_s)``."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, self.M, want_jacobian=True)
+        return _compose_space(self.S_list, th, self.M, True, self._consts)
 
     def jacobian_body(self, theta) -> np.ndarray:
         """Body Jacobian ``(6, n)`` or ``(N, 6, n)`` in the end-effector frame."""
@@ -339,7 +400,7 @@ class Chain:
         out = np.empty((self.n, 2, 3))
         for i in range(self.n):
             # The transform that carries axis i is the product of the joints before it.
-            R, p, _ = _walk(self.S_list, th, None, None, range(i), want_jacobian=False)
+            R, p, _ = _walk(self.S_list, th, None, None, range(i), False, self._consts)
             w, v = self.S_list[:3, i], self.S_list[3:, i]
             revolute = np.linalg.norm(w) > 0.5
             q = np.cross(w, v) if revolute else np.zeros(3)

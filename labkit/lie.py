@@ -29,9 +29,10 @@ __all__ = [
 # sin(t)/t and (1-cos t)/t^2 lose half their digits to cancellation near 0.
 # With |t| < 1e-3 a series to t^4 is exact to ~1e-19 (the next term is t^6/5040).
 _SMALL = 1e-3
-# Above pi - this, the log of a rotation reads its axis from the symmetric part
-# of R, because (R - R^T)/(2 sin t) divides two vanishing quantities.
-_NEAR_PI = 1e-2
+# Above pi/2 the log of a rotation reads its axis from the symmetric part of R:
+# (R - R^T)/(2 sin t) divides by a vanishing sine (amplifying noise in R by
+# 1/sin t), while (R + R^T)/2 - cos(t) I is divided by 1 - cos t >= 1 there.
+_SYMMETRIC_ABOVE = np.pi / 2
 
 
 # --------------------------------------------------------------------------- basics
@@ -85,7 +86,9 @@ def _sinc_coeffs(t: np.ndarray):
     ts = np.where(small, 1.0, t)  # keeps the unused branch finite
     t2 = t * t
     A = np.where(small, 1 - t2 / 6 + t2 * t2 / 120, np.sin(ts) / ts)
-    B = np.where(small, 0.5 - t2 / 24 + t2 * t2 / 720, (1 - np.cos(ts)) / ts**2)
+    # (1 - cos t)/t^2 = (sin(t/2)/(t/2))^2 / 2 avoids the cancellation in 1 - cos t.
+    half = np.sin(ts / 2) / (ts / 2)
+    B = np.where(small, 0.5 - t2 / 24 + t2 * t2 / 720, 0.5 * half * half)
     C = np.where(small, 1 / 6 - t2 / 120 + t2 * t2 / 5040, (ts - np.sin(ts)) / ts**3)
     return A, B, C
 
@@ -133,8 +136,8 @@ def log_so3(R) -> np.ndarray:
     ``R``: ``(..., 3, 3)`` rotation matrix (orthonormal to 1e-6, det +1). Returns ``(..., 3)``;
     the identity gives zeros. The angle is ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``,
     accurate everywhere (``arccos`` of the trace loses half the digits near 0 and pi).
-    The axis comes from ``R - R^T`` (series for small angles) except within 1e-2 of pi,
-    where that difference vanishes and the axis is read from the symmetric part
+    The axis comes from ``R - R^T`` (series for small angles) up to pi/2; above, where
+    that difference vanishes towards pi, the axis is read from the symmetric part
     ``(R + R^T)/2 = cos(t) I + (1 - cos t) w w^T``; at exactly pi either sign is correct.
     """
     R = _checks.rotation(R, "R")
@@ -150,7 +153,7 @@ def _log_so3(R: np.ndarray) -> np.ndarray:
     ss = np.where(s > 0, s, 1.0)
     k = np.where(small, 1 + t * t / 6 + 7 * t**4 / 360, t / ss) / 2
     out = k[..., None] * a
-    near = t > np.pi - _NEAR_PI
+    near = t > _SYMMETRIC_ABOVE
     if np.any(near):
         Rn, tn, an = R[near], t[near], a[near]
         sym = 0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - np.cos(tn)[..., None, None] * np.eye(3)

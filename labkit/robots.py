@@ -18,7 +18,10 @@ __all__ = ["three_r", "six_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e"]
 
 
 def _length(x, name: str) -> float:
-    val = float(_checks.as_float_array(x, name))
+    arr = _checks.as_float_array(x, name)
+    if arr.ndim != 0:
+        raise ValueError(f"{name} must be a single length (a number), got shape {_checks.shape_str(arr.shape)}")
+    val = float(arr)
     if val <= 0:
         raise ValueError(f"{name} must be a positive length, got {val}")
     return val
