@@ -10,6 +10,7 @@ and a test checks that they agree.
 
 from __future__ import annotations
 
+import ctypes.util
 import os
 import shutil
 import subprocess
@@ -94,8 +95,8 @@ def setup(verbose: bool = True) -> SetupInfo:
     from labkit import gl, mode
 
     colab, gpu = in_colab(), has_nvidia_gpu()
-    if colab and not gpu and not gl.probe_available():
-        _colab_install_gl()
+    if colab and not gpu and ctypes.util.find_library("OSMesa") is None:
+        _colab_install_gl()  # before the backend is chosen, so the choice can see it
     gl.ensure_configured()
     np.set_printoptions(**print_options())
     info = SetupInfo(labkit.__version__, mode.run_mode(), gl.backend(), gl.is_software(), colab, gpu)

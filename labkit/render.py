@@ -1,0 +1,647 @@
+"""Offscreen images and videos of MuJoCo models: a thin layer over ``mujoco.Renderer``.
+
+Two lines in a notebook::
+
+    from labkit import render
+    render.animate(model, qpos_traj, fps=30)        # renders, and shows as the cell output
+
+or, keeping the pieces::
+
+    frames = render.render_trajectory(model, qpos_traj)   # (T, H, W, 3) uint8
+    render.show_video(frames, fps=30)
+    render.save_video(frames, "arm.mp4", fps=30)          # or "arm.gif"
+
+What this module adds to ``mujoco.Renderer``:
+
+* the OpenGL backend is chosen before ``mujoco`` is imported (:mod:`labkit.gl`), and a
+  missing one is a :class:`~labkit.gl.GLUnavailableError` that says what to install;
+* quality presets. ``"fast"`` turns off shadows, reflections, the skybox and
+  multisampling: about 10x faster on a CPU rasteriser (llvmpipe/OSMesa), where the
+  default settings manage only a few frames per second. ``"auto"`` picks ``"fast"`` on
+  software GL and ``"default"`` on a GPU. Settings that MuJoCo bakes into the GL context
+  (shadow map size, multisampling, offscreen buffer size) are set on the model only while
+  the context is created and then restored: the caller's model is left as it was;
+* a free camera that frames the robot (its visible geoms, not the floor), looking from
+  the model's own preferred azimuth/elevation (``<visual><global azimuth elevation>``);
+* joint vectors checked against the model (``nq``, or the joints named in ``joints=``);
+* ``LABKIT_MODE=grading`` (see :mod:`labkit.mode`): tiny black frames, no GL at all.
+
+Pixels are ``uint8`` RGB, row 0 at the top. Distances are metres, angles degrees
+(camera) or radians (joints).
+"""
+
+from __future__ import annotations
+
+import copy
+import numbers
+import os
+import pathlib
+import warnings
+
+import numpy as np
+
+from labkit import _checks, gl, mode
+
+gl.ensure_configured()
+import mujoco  # noqa: E402  (after the GL backend is chosen, on purpose)
+
+from labkit.gl import GLUnavailableError  # noqa: E402
+
+__all__ = ["PRESETS", "GLUnavailableError", "RobotRenderer", "Video", "animate", "frame_camera",
+           "joint_qpos_indices", "render_image", "render_trajectory", "resolve_preset",
+           "save_image", "save_video", "show_image", "show_video"]
+
+#: Quality presets. ``fast``: no shadows, reflections, skybox or multisampling (for CPU
+#: rasterisers). ``default``: the model's own visual settings. ``quality``: the model's
+#: settings with at least 8x multisampling and a 4096 px shadow map. ``auto``: ``fast``
+#: when :func:`labkit.gl.is_software`, else ``default``.
+PRESETS = ("auto", "fast", "default", "quality")
+#: (height, width) of the placeholder frames returned in grading mode.
+GRADING_SIZE = (48, 64)
+#: At most this many frames are returned by render_trajectory in grading mode.
+GRADING_MAX_FRAMES = 3
+#: Largest image side accepted (common GL renderbuffer limit is 8192 or more).
+MAX_SIDE = 8192
+#: Default number of configurations of a trajectory used to frame the camera.
+_FRAMING_SAMPLES = 12
+
+_FAST_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+             mujoco.mjtRndFlag.mjRND_SKYBOX)
+
+
+# --------------------------------------------------------------------------- validation
+
+def _check_model(model) -> None:
+    if not isinstance(model, mujoco.MjModel):
+        hint = ""
+        if hasattr(model, "S_list") and hasattr(model, "M"):
+            hint = " (a labkit Chain: build its MJCF with labkit.sim.chain_to_model(chain) first)"
+        raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}{hint}")
+
+
+def _check_size(width, height) -> tuple[int, int]:
+    for value, name in ((width, "width"), (height, "height")):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise TypeError(f"{name} must be an integer number of pixels, got {value!r}")
+        if not 1 <= value <= MAX_SIDE:
+            raise ValueError(f"{name} must be between 1 and {MAX_SIDE} pixels, got {value}")
+    return int(width), int(height)
+
+
+def _check_fps(fps) -> float:
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not np.isfinite(fps) \
+            or fps <= 0:
+        raise ValueError(f"fps must be a positive number of frames per second, got {fps!r}")
+    return float(fps)
+
+
+def resolve_preset(preset: str) -> str:
+    """``"fast"``, ``"default"`` or ``"quality"``; ``"auto"`` = fast on software GL."""
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {preset!r}")
+    if preset == "auto":
+        return "fast" if gl.is_software() else "default"
+    return preset
+
+
+def _joint_label(model, j: int) -> str:
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+    return name if name else f"joint #{j}"
+
+
+def _model_joints(model) -> str:
+    widths = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4}
+    parts = []
+    for j in range(model.njnt):
+        w = widths.get(int(model.jnt_type[j]), 1)
+        parts.append(_joint_label(model, j) + (f" ({w} values)" if w > 1 else ""))
+    return ", ".join(parts) if parts else "none"
+
+
+def joint_qpos_indices(model, joints) -> np.ndarray:
+    """qpos addresses ``(k,)`` of the named hinge/slide joints (names or joint ids), in order.
+
+    ``joints=None`` means all of qpos (``arange(nq)``).
+    """
+    _check_model(model)
+    if joints is None:
+        return np.arange(model.nq)
+    if isinstance(joints, (str, numbers.Integral)):
+        joints = [joints]
+    out = []
+    for item in joints:
+        if isinstance(item, str):
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, item)
+            if j < 0:
+                raise ValueError(f"joints: the model has no joint named {item!r}; its joints "
+                                 f"are: {_model_joints(model)}")
+        elif isinstance(item, numbers.Integral) and not isinstance(item, bool):
+            j = int(item)
+            if not 0 <= j < model.njnt:
+                raise ValueError(f"joints: joint id {j} is out of range [0, {model.njnt})")
+        else:
+            raise TypeError(f"joints must hold joint names or ids, got {item!r}")
+        if int(model.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            raise ValueError(f"joints: {_joint_label(model, j)!r} is not a hinge or slide joint "
+                             "(one value each); pass its values through a full qpos instead")
+        out.append(int(model.jnt_qposadr[j]))
+    if len(set(out)) != len(out):
+        raise ValueError("joints names the same joint twice")
+    return np.asarray(out, dtype=int)
+
+
+def _expected(model, joints, addr) -> str:
+    if joints is None:
+        return f"nq = {model.nq} values (joints: {_model_joints(model)})"
+    names = [_joint_label(model, j) for j in range(model.njnt)
+             if int(model.jnt_qposadr[j]) in set(addr.tolist())]
+    return f"{addr.size} values, one per joint in joints=({', '.join(names)})"
+
+
+def _configs(model, q, joints, addr, name: str, batch: bool) -> np.ndarray:
+    """``q`` as ``(k,)`` (or ``(T, k)`` if batch) with k = len(addr); clear errors otherwise."""
+    arr = _checks.as_float_array(q, name)
+    want = addr.size
+    if batch:
+        if arr.ndim != 2:
+            extra = " (a single configuration: use render_image)" if arr.ndim == 1 else ""
+            raise ValueError(f"{name} must be a 2-D array (T frames, {want} values), got shape "
+                             f"{_checks.shape_str(arr.shape)}{extra}")
+        if arr.shape[0] == 0:
+            raise ValueError(f"{name} has no frames (shape {_checks.shape_str(arr.shape)})")
+    elif arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D joint vector, got shape "
+                         f"{_checks.shape_str(arr.shape)}")
+    if arr.shape[-1] != want:
+        hint = ""
+        if joints is None and arr.shape[-1] < model.nq:
+            hint = (" If these are only some of the joints, name them with "
+                    "joints=[...] (the others stay at the model's qpos0).")
+        raise ValueError(f"{name} has {arr.shape[-1]} values per configuration but the model "
+                         f"expects {_expected(model, joints, addr)}.{hint}")
+    return arr
+
+
+# --------------------------------------------------------------------------- camera
+
+def _robot_geoms(model, option: mujoco.MjvOption | None = None) -> np.ndarray:
+    """Ids of the geoms that belong to moving or mounted parts (not the world body) and
+    that are drawn with the default visibility options."""
+    groups = np.asarray((option or mujoco.MjvOption()).geomgroup, dtype=bool)
+    grp = model.geom_group
+    in_range = (grp >= 0) & (grp < groups.size)
+    visible = np.zeros(model.ngeom, bool)
+    visible[in_range] = groups[grp[in_range]]
+    keep = visible & (model.geom_bodyid != 0) & (model.geom_rgba[:, 3] > 0)
+    return np.flatnonzero(keep)
+
+
+def _geom_corners(model, data, ids: np.ndarray) -> np.ndarray:
+    """World coordinates ``(k*8, 3)`` of the corners of the geoms' bounding boxes."""
+    aabb = model.geom_aabb[ids]                       # (k, 6): centre, half sizes (geom frame)
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                     dtype=float)
+    local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]      # (k, 8, 3)
+    R = data.geom_xmat[ids].reshape(-1, 3, 3)
+    world = np.einsum("kij,kcj->kci", R, local) + data.geom_xpos[ids][:, None, :]
+    return world.reshape(-1, 3)
+
+
+def _camera_basis(azimuth: float, elevation: float):
+    """Forward/right/up unit vectors of MuJoCo's free camera (angles in degrees)."""
+    a, e = np.deg2rad(azimuth), np.deg2rad(elevation)
+    forward = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    up = np.array([-np.sin(e) * np.cos(a), -np.sin(e) * np.sin(a), np.cos(e)])
+    return forward, np.cross(forward, up), up
+
+
+def frame_camera(model, qpos=None, *, data=None, azimuth: float | None = None,
+                 elevation: float | None = None, margin: float = 1.1, aspect: float = 4 / 3,
+                 joints=None) -> mujoco.MjvCamera:
+    """A free camera aimed at the robot and far enough back to see all of it.
+
+    ``qpos``: one configuration ``(k,)`` or several ``(T, k)`` (all of qpos, or the
+    ``joints`` named); the camera is fitted to the union of the robot's bounding boxes
+    over them, so one camera can follow a whole trajectory. With ``data`` instead, its
+    current (already computed) state is used. ``azimuth``/``elevation`` (degrees) default
+    to the model's ``<visual><global>`` values; ``margin`` > 1 leaves a border; ``aspect``
+    = width / height of the image. The robot is everything drawn that is not attached to
+    the world body (the floor and other world geoms are ignored).
+    """
+    _check_model(model)
+    az = float(model.vis.global_.azimuth if azimuth is None else azimuth)
+    el = float(model.vis.global_.elevation if elevation is None else elevation)
+    if not -90 < el < 90:
+        raise ValueError(f"elevation must be between -90 and 90 degrees (exclusive), got {el}")
+    if not (isinstance(margin, numbers.Real) and margin >= 1):
+        raise ValueError(f"margin must be a number >= 1, got {margin!r}")
+    if not (isinstance(aspect, numbers.Real) and aspect > 0):
+        raise ValueError(f"aspect must be a positive width/height ratio, got {aspect!r}")
+
+    ids = _robot_geoms(model)
+    if data is not None and qpos is not None:
+        raise ValueError("pass either qpos or data to frame_camera, not both")
+    if data is not None:
+        corners = _geom_corners(model, data, ids) if ids.size else np.zeros((0, 3))
+    else:
+        addr = joint_qpos_indices(model, joints)
+        if qpos is None:
+            q = model.qpos0[addr][None]
+        else:
+            q = _checks.as_float_array(qpos, "qpos")
+            q = _configs(model, q if q.ndim == 2 else q[None], joints, addr, "qpos", batch=True)
+        scratch = mujoco.MjData(model)
+        pts = []
+        for row in q:
+            scratch.qpos[:] = model.qpos0
+            scratch.qpos[addr] = row
+            mujoco.mj_kinematics(model, scratch)
+            if ids.size:
+                pts.append(_geom_corners(model, scratch, ids))
+        corners = np.concatenate(pts) if pts else np.zeros((0, 3))
+
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.azimuth, cam.elevation = az, el
+    if corners.shape[0] == 0:  # nothing but world geoms: fall back on MuJoCo's statistic
+        cam.lookat[:] = model.stat.center
+        cam.distance = 1.5 * model.stat.extent
+        return cam
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    forward, right, up = _camera_basis(az, el)
+    rel = corners - centre
+    # A corner p (relative to the look-at point) is at depth p.f + d in front of a camera
+    # at distance d; it is inside the view when |p.r| <= depth tan(fovx/2) and likewise up.
+    tan_y = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
+    tan_x = aspect * tan_y
+    d = np.max(np.maximum(np.abs(rel @ right) / tan_x, np.abs(rel @ up) / tan_y) - rel @ forward)
+    radius = 0.5 * np.linalg.norm(hi - lo)
+    cam.lookat[:] = centre
+    cam.distance = float(max(margin * d, 1.05 * radius, 1e-3))
+    return cam
+
+
+# --------------------------------------------------------------------------- renderer
+
+class RobotRenderer:
+    """One offscreen OpenGL context for a model, reused for many frames.
+
+    ``width``/``height`` in pixels (the model's offscreen buffer is enlarged for this
+    context if needed). ``camera``: ``None`` (frame the robot, fitted to the first
+    configuration rendered or to :meth:`frame`), a dict of :func:`frame_camera` options
+    (``azimuth``, ``elevation``, ``margin``), a model camera name or id, or a
+    ``mujoco.MjvCamera``. ``preset``: see :data:`PRESETS`. ``joints``: names of the
+    hinge/slide joints whose values :meth:`render` receives (default: all of qpos).
+
+    Use as a context manager, or call :meth:`close`, to free the GL context promptly.
+    """
+
+    def __init__(self, model, width: int = 640, height: int = 480, *, camera=None,
+                 preset: str = "auto", joints=None):
+        self._renderer = None  # first, so that close()/__del__ work if a check below fails
+        _check_model(model)
+        self.width, self.height = _check_size(width, height)
+        self.model = model
+        self.preset = resolve_preset(preset)
+        self.joints = joints
+        self._addr = joint_qpos_indices(model, joints)
+        self._data = mujoco.MjData(model)
+        self._camera, self._frame_opts = self._parse_camera(camera)
+        self.grading = mode.run_mode() == "grading"
+        if self.grading:  # no GL context at all; render() returns placeholders
+            return
+        self._renderer = self._open()
+
+    # -- setup
+    def _parse_camera(self, camera):
+        if camera is None:
+            return None, {}
+        if isinstance(camera, dict):
+            allowed = {"azimuth", "elevation", "margin"}
+            bad = set(camera) - allowed
+            if bad:
+                raise ValueError(f"camera dict keys must be among {sorted(allowed)}, got {sorted(bad)}")
+            return None, dict(camera)
+        if isinstance(camera, mujoco.MjvCamera):
+            return camera, {}
+        if isinstance(camera, str):
+            cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+            if cid < 0:
+                names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i)
+                         for i in range(self.model.ncam)]
+                raise ValueError(f"camera: the model has no camera named {camera!r} "
+                                 f"(its cameras: {names or 'none'})")
+            return cid, {}
+        if isinstance(camera, numbers.Integral) and not isinstance(camera, bool):
+            if not -1 <= camera < self.model.ncam:
+                raise ValueError(f"camera id {camera} is out of range [-1, {self.model.ncam})")
+            return int(camera), {}
+        raise TypeError("camera must be None, a dict of framing options, a camera name or id, "
+                        f"or a mujoco.MjvCamera; got {type(camera).__name__}")
+
+    def _open(self):
+        name = gl.require()
+        m = self.model
+        q, g = m.vis.quality, m.vis.global_
+        saved = (q.shadowsize, q.offsamples, g.offwidth, g.offheight)
+        try:
+            # Baked into the GL context when it is created: set, create, restore.
+            if self.preset == "fast":
+                q.shadowsize, q.offsamples = 0, 0
+            elif self.preset == "quality":
+                q.shadowsize, q.offsamples = max(q.shadowsize, 4096), max(q.offsamples, 8)
+            g.offwidth, g.offheight = max(g.offwidth, self.width), max(g.offheight, self.height)
+            try:
+                renderer = mujoco.Renderer(m, height=self.height, width=self.width)
+            except (ImportError, RuntimeError, AttributeError, mujoco.FatalError) as exc:
+                raise GLUnavailableError(
+                    f"Creating an OpenGL context with MUJOCO_GL={name} failed: "
+                    f"{type(exc).__name__}: {exc}\n{gl.install_hint()}") from exc
+        finally:
+            q.shadowsize, q.offsamples, g.offwidth, g.offheight = saved
+        if self.preset == "fast":
+            for flag in _FAST_OFF:
+                renderer.scene.flags[flag] = 0
+        return renderer
+
+    def frame(self, qpos=None, **options) -> mujoco.MjvCamera:
+        """Fit the camera to configuration(s) ``qpos`` (``(k,)`` or ``(T, k)``) and keep it."""
+        opts = {**self._frame_opts, **options}
+        self._camera = frame_camera(self.model, qpos, joints=self.joints,
+                                    aspect=self.width / self.height, **opts)
+        return self._camera
+
+    # -- rendering
+    def _set(self, q) -> None:
+        d = self._data
+        d.qpos[:] = self.model.qpos0
+        d.qpos[self._addr] = q
+        mujoco.mj_forward(self.model, d)
+
+    def render(self, qpos=None, *, data=None) -> np.ndarray:
+        """One frame ``(height, width, 3)`` uint8.
+
+        ``qpos``: ``(k,)`` joint values (all of qpos, or the ``joints`` named); omitted:
+        the model's ``qpos0``. ``data``: render this ``MjData`` as it is (call
+        ``mj_forward`` first); with ``qpos`` too, a copy of ``data`` is moved to ``qpos``
+        (the caller's data is not modified).
+        """
+        if qpos is not None:
+            q = _configs(self.model, qpos, self.joints, self._addr, "qpos", batch=False)
+        if self.grading:
+            return np.zeros(GRADING_SIZE + (3,), np.uint8)
+        if self._renderer is None:
+            raise RuntimeError("this RobotRenderer is closed")
+        if data is not None:
+            if not isinstance(data, mujoco.MjData):
+                raise TypeError(f"data must be a mujoco.MjData, got {type(data).__name__}")
+            if data.qpos.shape != (self.model.nq,):
+                raise ValueError(f"data has nq = {data.qpos.size} but the model has nq = "
+                                 f"{self.model.nq}: data belongs to another model")
+            if qpos is not None:
+                d = copy.copy(data)  # a full copy: the caller's state stays untouched
+                d.qpos[self._addr] = q
+                mujoco.mj_forward(self.model, d)
+            else:
+                d = data
+        else:
+            self._set(self.model.qpos0[self._addr] if qpos is None else q)
+            d = self._data
+        if self._camera is None:
+            self._camera = frame_camera(self.model, data=d, aspect=self.width / self.height,
+                                        **self._frame_opts)
+        self._renderer.update_scene(d, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Free the OpenGL context (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - e.g. during interpreter shutdown
+            pass
+
+
+def render_image(model, qpos=None, *, data=None, width: int = 640, height: int = 480,
+                 camera=None, preset: str = "auto", joints=None) -> np.ndarray:
+    """One image ``(height, width, 3)`` uint8 of ``model`` at ``qpos`` (or ``data``).
+
+    ``qpos``: ``(nq,)``, or ``(k,)`` values of the ``joints`` named (the rest at qpos0);
+    ``None``: qpos0. ``camera``/``preset``: as :class:`RobotRenderer`. Each call creates
+    and frees a GL context (~0.5 s on a CPU); for many frames use :func:`render_trajectory`
+    or one :class:`RobotRenderer`. In grading mode: a ``(48, 64, 3)`` black image.
+    """
+    with RobotRenderer(model, width, height, camera=camera, preset=preset,
+                       joints=joints) as r:
+        return r.render(qpos, data=data)
+
+
+def _progress(iterable, total: int, progress: bool | None, desc: str):
+    show = progress if progress is not None else (mode.run_mode() == "student" and total >= 30)
+    if not show:
+        return iterable
+    from tqdm.auto import tqdm  # imported here: only needed with a visible bar
+    return tqdm(iterable, total=total, desc=desc, unit="frame", leave=False)
+
+
+def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, camera=None,
+                      preset: str = "auto", progress: bool | None = None,
+                      joints=None) -> np.ndarray:
+    """Frames ``(T, height, width, 3)`` uint8 along a joint trajectory, one GL context.
+
+    ``qpos_traj``: ``(T, nq)``, or ``(T, k)`` for the ``joints`` named (others at qpos0).
+    ``camera=None`` fits one fixed camera to the whole trajectory (up to 12 sampled
+    configurations), so the view does not jump. ``progress``: tqdm bar (``tqdm.auto``:
+    a widget in notebooks, text in terminals); ``None`` shows it in student mode for 30
+    frames or more. In grading mode: at most 3 black ``(48, 64)`` frames, no GL.
+    """
+    _check_model(model)
+    _check_size(width, height)
+    addr = joint_qpos_indices(model, joints)
+    traj = _configs(model, qpos_traj, joints, addr, "qpos_traj", batch=True)
+    if mode.run_mode() == "grading":
+        return np.zeros((min(len(traj), GRADING_MAX_FRAMES),) + GRADING_SIZE + (3,), np.uint8)
+    with RobotRenderer(model, width, height, camera=camera, preset=preset,
+                       joints=joints) as r:
+        if r._camera is None:
+            pick = np.unique(np.linspace(0, len(traj) - 1, _FRAMING_SAMPLES).round().astype(int))
+            r.frame(traj[pick])
+        out = np.empty((len(traj), height, width, 3), np.uint8)
+        for k in _progress(range(len(traj)), len(traj), progress, "rendering"):
+            out[k] = r.render(traj[k])
+    return out
+
+
+# --------------------------------------------------------------------------- media
+
+_ffmpeg_ready = False
+
+
+def _ensure_ffmpeg() -> None:
+    """Point mediapy at imageio-ffmpeg's bundled binary (no system ffmpeg needed)."""
+    global _ffmpeg_ready
+    if _ffmpeg_ready:
+        return
+    import mediapy
+    try:
+        import imageio_ffmpeg
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    except (ImportError, RuntimeError) as exc:
+        import shutil
+        if shutil.which("ffmpeg") is None:
+            raise RuntimeError("No ffmpeg for video encoding: install imageio-ffmpeg "
+                               "(pip install 'imageio-ffmpeg>=0.5,<0.8') or a system ffmpeg"
+                               ) from exc
+    _ffmpeg_ready = True
+
+
+def _check_frames(frames, name: str = "frames") -> np.ndarray:
+    arr = np.asarray(frames)
+    if arr.ndim != 4 or arr.shape[-1] not in (3, 4) or arr.shape[0] == 0:
+        raise ValueError(f"{name} must be a (T, H, W, 3) array of T >= 1 RGB images, got shape "
+                         f"{_checks.shape_str(arr.shape)}")
+    if arr.dtype != np.uint8:
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise TypeError(f"{name} must be uint8 (0-255) or float (0-1), got dtype {arr.dtype}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or infinity")
+    return arr
+
+
+def _check_image(img, name: str = "img") -> np.ndarray:
+    arr = np.asarray(img)
+    if arr.ndim not in (2, 3) or (arr.ndim == 3 and arr.shape[-1] not in (3, 4)):
+        raise ValueError(f"{name} must be an (H, W, 3) RGB or (H, W) grey image, got shape "
+                         f"{_checks.shape_str(arr.shape)}")
+    return arr
+
+
+_warned_no_notebook = False
+
+
+def _can_show() -> bool:
+    global _warned_no_notebook
+    if mode.run_mode() == "grading":
+        return False
+    if mode.in_notebook():
+        return True
+    if not _warned_no_notebook:
+        warnings.warn("not running in a notebook, so nothing is shown; use save_video / "
+                      "save_image to look at the result", stacklevel=3)
+        _warned_no_notebook = True
+    return False
+
+
+def show_image(img, *, title: str | None = None, width: int | None = None) -> None:
+    """Display an image inline in a notebook (no-op in grading mode or outside notebooks)."""
+    arr = _check_image(img)
+    if _can_show():
+        import mediapy
+        mediapy.show_image(arr, title=title, width=width)
+
+
+def show_video(frames, fps: float = 30, *, title: str | None = None,
+               width: int | None = None, codec: str = "h264") -> None:
+    """Display frames ``(T, H, W, 3)`` as an inline video in a notebook (H.264, or GIF with
+    ``codec="gif"``); no-op in grading mode or outside notebooks."""
+    arr = _check_frames(frames)
+    fps = _check_fps(fps)
+    if codec not in ("h264", "gif"):
+        raise ValueError(f"codec must be 'h264' or 'gif', got {codec!r}")
+    if _can_show():
+        import mediapy
+        _ensure_ffmpeg()
+        mediapy.show_video(arr, fps=fps, title=title, width=width, codec=codec)
+
+
+def save_video(frames, path, fps: float = 30) -> pathlib.Path:
+    """Write frames ``(T, H, W, 3)`` to ``path``: ``.mp4`` (H.264) or ``.gif``. Returns the path.
+
+    Uses the ffmpeg binary bundled with imageio-ffmpeg. GIF frame delays are multiples
+    of 10 ms, so fps such as 10, 20, 25 or 50 play at exactly the requested speed.
+    """
+    arr = _check_frames(frames)
+    fps = _check_fps(fps)
+    p = pathlib.Path(os.fspath(path))
+    suffix = p.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ValueError(f"path must end in .mp4 or .gif, got {str(p)!r}")
+    if not p.parent.is_dir():
+        raise FileNotFoundError(f"cannot write {str(p)!r}: folder {str(p.parent)!r} does not exist")
+    import mediapy
+    _ensure_ffmpeg()
+    mediapy.write_video(p, arr, fps=fps, codec="gif" if suffix == ".gif" else "h264")
+    return p
+
+
+def save_image(img, path) -> pathlib.Path:
+    """Write an image to ``path`` (format from the suffix, e.g. ``.png``). Returns the path."""
+    arr = _check_image(img)
+    p = pathlib.Path(os.fspath(path))
+    if not p.parent.is_dir():
+        raise FileNotFoundError(f"cannot write {str(p)!r}: folder {str(p.parent)!r} does not exist")
+    import mediapy
+    mediapy.write_image(p, arr)
+    return p
+
+
+class Video:
+    """Frames plus their frame rate; shows itself as a video when it is a cell's result.
+
+    ``frames``: ``(T, H, W, 3)`` uint8; ``fps``: frames per second.
+    """
+
+    def __init__(self, frames, fps: float = 30):
+        self.frames = _check_frames(frames)
+        self.fps = _check_fps(fps)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __repr__(self) -> str:
+        t, h, w = self.frames.shape[:3]
+        return f"<Video: {t} frames, {w}x{h} px, {self.fps:g} fps, {t / self.fps:.2f} s>"
+
+    def _repr_html_(self) -> str | None:
+        if mode.run_mode() == "grading":
+            return None  # falls back to the text repr
+        import mediapy
+        _ensure_ffmpeg()
+        return mediapy.show_video(self.frames, fps=self.fps, return_html=True)
+
+    def show(self, **kwargs) -> None:
+        """Display inline (see :func:`show_video`)."""
+        show_video(self.frames, self.fps, **kwargs)
+
+    def save(self, path) -> pathlib.Path:
+        """Write to ``.mp4`` or ``.gif`` (see :func:`save_video`)."""
+        return save_video(self.frames, path, self.fps)
+
+
+def animate(model, qpos_traj, *, fps: float = 30, width: int = 640, height: int = 480,
+            camera=None, preset: str = "auto", joints=None, progress: bool | None = None,
+            path=None) -> Video:
+    """Render a trajectory and return a :class:`Video` (shown when it ends a notebook cell).
+
+    Arguments as :func:`render_trajectory`; ``fps`` is the playback rate (it should match
+    the rate the trajectory was sampled at, e.g. :func:`labkit.trajectory.sinusoid`);
+    ``path``: also save to this ``.mp4``/``.gif``.
+    """
+    fps = _check_fps(fps)
+    frames = render_trajectory(model, qpos_traj, width=width, height=height, camera=camera,
+                               preset=preset, progress=progress, joints=joints)
+    video = Video(frames, fps)
+    if path is not None:
+        video.save(path)
+    return video

@@ -1,0 +1,39 @@
+"""labkit.mode: LABKIT_MODE parsing."""
+
+from __future__ import annotations
+
+import pytest
+
+from labkit import mode
+
+
+@pytest.mark.parametrize("raw,expected", [(None, "student"), ("", "student"), ("CI", "ci"),
+                                          (" grading ", "grading"), ("student", "student")])
+def test_run_mode_values(monkeypatch, raw, expected):
+    if raw is None:
+        monkeypatch.delenv("LABKIT_MODE", raising=False)
+    else:
+        monkeypatch.setenv("LABKIT_MODE", raw)
+    assert mode.run_mode() == expected
+
+
+def test_unknown_mode_is_an_error(monkeypatch):
+    monkeypatch.setenv("LABKIT_MODE", "grade")
+    with pytest.raises(ValueError, match="LABKIT_MODE='grade'.*student, ci, grading"):
+        mode.run_mode()
+
+
+def test_headless(monkeypatch):
+    monkeypatch.setenv("LABKIT_MODE", "ci")
+    assert mode.is_headless()
+    monkeypatch.setenv("LABKIT_MODE", "student")
+    monkeypatch.setattr(mode.platform, "system", lambda: "Linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert mode.is_headless()
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert not mode.is_headless()
+
+
+def test_not_in_notebook_under_pytest():
+    assert mode.in_notebook() is False
