@@ -25,7 +25,7 @@ from labkit import _checks
 from labkit.lie import _adjoint, _inverse, _log_se3, _skew
 
 __all__ = ["Chain", "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd",
-           "screw_list", "joint_angles"]
+           "screw_list", "joint_angles", "axis_points"]
 
 _UNIT_TOL = 1e-6
 
@@ -205,6 +205,24 @@ def _walk_one(K, K2, V, th, R0, p0, order, want_jacobian: bool):
         p = p + R @ p_j[i]
         R = R @ R_j[i]
     return R, p, J
+
+
+def axis_points(S_list) -> np.ndarray:
+    """A point on each joint axis at home, ``(n, 3)``, for drawing and building bodies.
+
+    Revolute: the point of the axis closest to the previous joint's point (the base
+    origin for joint 1), so links run along the arm instead of back to the origin.
+    Prismatic: the previous point (a slide has a direction, not a place).
+    """
+    S = screw_list(S_list)
+    pts, prev = np.empty((S.shape[1], 3)), np.zeros(3)
+    for i in range(S.shape[1]):
+        w, v = S[:3, i], S[3:, i]
+        if np.linalg.norm(w) > 0.5:
+            q0 = np.cross(w, v)                       # the axis point closest to the origin
+            prev = q0 + w * np.dot(w, prev - q0)
+        pts[i] = prev
+    return pts
 
 
 def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -391,21 +409,19 @@ class Chain:
     def joint_frames(self, theta) -> np.ndarray:
         """Where each joint axis is at ``theta``: ``(n, 2, 3)`` rows of (point on axis, direction).
 
-        Used for drawing. The point is the image of the home point closest to the
-        base origin (``q = omega x v`` for revolute joints), the direction the moved axis.
+        Used for drawing. The point is the image of :func:`axis_points` (the home axis
+        point nearest the previous joint), the direction the moved axis (or slide).
         """
         th = joint_angles(theta, self.n)
         if th.ndim != 1:
             raise ValueError("joint_frames takes a single configuration of shape (n,)")
         out = np.empty((self.n, 2, 3))
-        for i in range(self.n):
+        for i, q in enumerate(axis_points(self.S_list)):
             # The transform that carries axis i is the product of the joints before it.
             R, p, _ = _walk(self.S_list, th, None, None, range(i), False, self._consts)
             w, v = self.S_list[:3, i], self.S_list[3:, i]
-            revolute = np.linalg.norm(w) > 0.5
-            q = np.cross(w, v) if revolute else np.zeros(3)
             out[i, 0] = R @ q + p
-            out[i, 1] = R @ (w if revolute else v)
+            out[i, 1] = R @ (w if np.linalg.norm(w) > 0.5 else v)
         return out
 
     def __repr__(self) -> str:

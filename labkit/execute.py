@@ -19,6 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ROOT / "notebooks" / "source"
 SETUP_TAG = "setup"
+#: Cells whose outputs (videos, large images) are dropped from the committed notebooks;
+#: they still run under nbval and appear in the HTML build.
+STRIP_TAG = "strip-output"
 
 
 def source_notebooks() -> list[Path]:
@@ -66,7 +69,10 @@ def build_html(paths: list[Path], out_dir: Path) -> int:
 
 
 def refresh_in_place(paths: list[Path]) -> int:
-    """Re-execute source notebooks and store their outputs (what nbval compares against)."""
+    """Re-execute source notebooks and store their outputs (what nbval compares against).
+
+    Outputs of cells tagged ``strip-output`` are dropped to keep the repository small.
+    """
     import nbformat
 
     failed = 0
@@ -76,6 +82,9 @@ def refresh_in_place(paths: list[Path]) -> int:
             failed += 1
             print(f"FAILED {seconds:6.1f} s  {path.relative_to(ROOT)}: {error}")
             continue
+        for cell in nb.cells:
+            if STRIP_TAG in cell.get("metadata", {}).get("tags", []):
+                cell.outputs = []
         nbformat.write(nb, path)
         print(f"ok     {seconds:6.1f} s  {path.relative_to(ROOT)}")
     return 1 if failed else 0

@@ -82,13 +82,21 @@ def _colab_install_gl() -> None:
                    check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def setup(verbose: bool = True) -> SetupInfo:
+def setup(verbose: bool = True) -> None:
     """Prepare a notebook: OpenGL backend, numpy printing, a one-line report.
 
     Safe to call more than once and on machines without any GPU or display:
     when no OpenGL backend works, kinematics still runs and only rendering
-    raises, naming the packages to install.
+    raises, naming the packages to install. Returns nothing (so the setup cell
+    shows only the report); :func:`environment` gives the details as an object.
     """
+    info = environment()
+    if verbose:
+        print(info)
+
+
+def environment() -> SetupInfo:
+    """Configure OpenGL and numpy printing (idempotent) and describe the result."""
     import numpy as np
 
     import labkit
@@ -99,7 +107,4 @@ def setup(verbose: bool = True) -> SetupInfo:
         _colab_install_gl()  # before the backend is chosen, so the choice can see it
     gl.ensure_configured()
     np.set_printoptions(**print_options())
-    info = SetupInfo(labkit.__version__, mode.run_mode(), gl.backend(), gl.is_software(), colab, gpu)
-    if verbose:
-        print(info)
-    return info
+    return SetupInfo(labkit.__version__, mode.run_mode(), gl.backend(), gl.is_software(), colab, gpu)

@@ -22,7 +22,7 @@ import pathlib
 import numpy as np
 
 from labkit import _checks, gl
-from labkit.chain import Chain, joint_angles
+from labkit.chain import Chain, axis_points, joint_angles
 
 gl.ensure_configured()  # before the first ``import mujoco``: it picks the GL backend at import
 import mujoco  # noqa: E402
@@ -220,29 +220,12 @@ def chain_from_model(model, ee_site: str | None = None, ee_body: str | None = No
 _PITCH_TOL = 1e-9
 
 
-def _joint_points(S: np.ndarray) -> list[np.ndarray]:
-    """A point on each joint axis for drawing and body placement.
-
-    Revolute: the point of the axis closest to the previous joint's point (the base
-    origin for joint 1), so links run along the arm instead of back to the origin.
-    Prismatic: the previous point (a slide has a direction, not a place).
-    """
-    pts, prev = [], np.zeros(3)
-    for i in range(S.shape[1]):
-        w, v = S[:3, i], S[3:, i]
-        if np.linalg.norm(w) > 0.5:
-            q0 = np.cross(w, v)                       # closest point to the origin
-            prev = q0 + w * np.dot(w, prev - q0)
-        pts.append(prev.copy())
-    return pts
-
-
 def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
                   name: str | None = None):
     """An ``mujoco.MjSpec`` of ``chain``: nested bodies, one per joint, and a site ``"ee"`` at ``M``.
 
     Every body frame is parallel to the world frame at ``qpos = 0`` and sits on its joint's
-    axis (see :func:`_joint_points`), so a hinge about ``omega`` through ``q = omega x v`` or a
+    axis (see :func:`labkit.chain.axis_points`), so a hinge about ``omega`` through ``q = omega x v`` or a
     slide along ``v`` reproduces each screw exactly; the site ``"ee"`` on the last body has
     pose ``M`` at ``qpos = 0``. Hence ``site pose(theta) == chain.fk(theta)`` to rounding.
     Capsules join consecutive joint points (radius ``radius``, default 3 % of the arm's
@@ -265,7 +248,7 @@ def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
     if len(set(chain.joint_names)) != chain.n:
         raise ValueError(f"MJCF joint names must be unique, got {chain.joint_names}")
 
-    pts = _joint_points(S)
+    pts = list(axis_points(S))
     ends = [np.zeros(3)] + pts + [M[:3, 3]]
     size = max(max(np.linalg.norm(p) for p in ends),
                max(np.linalg.norm(b - a) for a, b in zip(ends, ends[1:])), 1e-3)

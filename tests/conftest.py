@@ -1,9 +1,5 @@
-"""Shared test setup: the offline robot model copies in ``../shared`` beside the checkout.
-
-When ``<repo>/../shared/menagerie`` and ``<repo>/../shared/so-arm100`` exist, the model
-roots point there unless the environment already says otherwise, so the suite runs
-offline from any clone placed next to ``shared/``. Tests that need other behaviour
-(e.g. the offline errors) change the variables with ``monkeypatch``.
+"""Shared test fixtures. The model roots default to ``../shared`` in the root conftest.py;
+tests that need other behaviour (e.g. the offline errors) change them with ``monkeypatch``.
 """
 
 from __future__ import annotations
@@ -16,10 +12,6 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 
-if (SHARED / "menagerie").is_dir():
-    os.environ.setdefault("MENAGERIE_ROOT", str(SHARED / "menagerie"))
-if (SHARED / "so-arm100").is_dir():
-    os.environ.setdefault("LABKIT_SO_ARM100_ROOT", str(SHARED / "so-arm100"))
 
 
 @pytest.fixture(scope="session")
