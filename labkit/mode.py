@@ -27,10 +27,13 @@ def run_mode() -> str:
     """``LABKIT_MODE`` (case-insensitive, surrounding blanks ignored), ``"student"`` if unset.
 
     Raises ValueError for any other value, so a typo such as ``LABKIT_MODE=grade`` fails
-    loudly instead of silently rendering full-size videos in the autograder.
+    loudly instead of silently rendering full-size videos in the autograder. Unset, a
+    kernel that nbgrader itself runs for autograding (``NBGRADER_EXECUTION=autograde``)
+    counts as ``grading``, so plain ``nbgrader autograde`` gets the same behaviour.
     """
     raw = os.environ.get("LABKIT_MODE")
-    value = (raw or "").strip().lower() or "student"
+    default = "grading" if os.environ.get("NBGRADER_EXECUTION") == "autograde" else "student"
+    value = (raw or "").strip().lower() or default
     if value not in MODES:
         raise ValueError(f"LABKIT_MODE={raw!r} is not a known mode; expected one of "
                          f"{', '.join(MODES)} (or unset for student)")

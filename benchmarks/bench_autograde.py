@@ -1,0 +1,103 @@
+"""Autograding throughput of the graded problems: N submissions through nbgrader.
+
+    python benchmarks/bench_autograde.py [--n 30] [--jobs N] [--with-loop] [--keep DIR]
+
+Builds a temporary copy of the course (``notebooks/nbgrader_config.py`` and
+``source/lab2_problems``), generates the release, writes ``--n`` submissions made from
+it (cycling through the fixture variants of ``tests/fixtures/submissions``: the
+solution, a chatty solution, the blank release and the broken ones), and times
+``labkit.course.autograde`` over all of them: wall time, seconds per submission and
+submissions per minute. Each submission is a fresh kernel running the whole notebook
+(setup, the UR5e model load, three problems with visible and hidden tests).
+
+The endless-loop submission is left out unless ``--with-loop`` is given: by design it
+costs the 30 s cell timeout plus one 5 s check limit, whatever the machine, so it
+measures the timeout settings rather than throughput.
+
+This is a measurement script: it prints the figures and checks the scores it got
+against the fixtures' expectations, but is not part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "fixtures" / "submissions"))
+
+import variants  # noqa: E402
+
+from labkit import course  # noqa: E402
+
+ASSIGNMENT = "lab2_problems"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=int, default=30, help="number of submissions (default 30)")
+    parser.add_argument("--jobs", type=int, default=None, help="parallel workers (default: CPU cores)")
+    parser.add_argument("--with-loop", action="store_true", help="include the endless-loop submission")
+    parser.add_argument("--keep", default=None, help="build the course here and keep it (default: a temp dir)")
+    args = parser.parse_args()
+    if "MENAGERIE_ROOT" not in os.environ and (REPO.parent / "shared" / "menagerie").is_dir():
+        os.environ["MENAGERIE_ROOT"] = str(REPO.parent / "shared" / "menagerie")
+
+    tmp = None
+    if args.keep:
+        root = Path(args.keep).resolve()
+        root.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="bench_autograde_")
+        root = Path(tmp.name)
+    try:
+        shutil.copy(REPO / "notebooks" / "nbgrader_config.py", root / "nbgrader_config.py")
+        shutil.rmtree(root / "source", ignore_errors=True)
+        shutil.rmtree(root / "submitted", ignore_errors=True)
+        shutil.copytree(REPO / "notebooks" / "source" / ASSIGNMENT, root / "source" / ASSIGNMENT)
+        t0 = time.perf_counter()
+        course.release(ASSIGNMENT, root)
+        t_release = time.perf_counter() - t0
+
+        names = [n for n in variants.VARIANTS if args.with_loop or n != "infinite_loop"]
+        release_nb = root / "release" / ASSIGNMENT / "problems.ipynb"
+        source_nb = REPO / "notebooks" / "source" / ASSIGNMENT / "problems.ipynb"
+        copies = -(-args.n // len(names))
+        ids = variants.write_all(release_nb, source_nb, root / "submitted", names, copies=copies)
+        for extra in ids[args.n:]:
+            shutil.rmtree(root / "submitted" / extra)
+        ids = ids[:args.n]
+
+        jobs = args.jobs or os.cpu_count() or 1
+        t0 = time.perf_counter()
+        result = course.autograde(ASSIGNMENT, root, jobs=jobs, progress=True)
+        wall = time.perf_counter() - t0
+
+        wrong = []
+        for sid, row in result.items():
+            want = variants.VARIANTS[sid.rsplit("_", 1)[0]]["scores"]
+            got = {p: v[0] for p, v in row["problems"].items()}
+            if got != want or not row.get("ok"):
+                wrong.append(f"{sid}: got {got}, expected {want}")
+        print()
+        print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores, "
+              f"Python {platform.python_version()}")
+        print(f"release (generate_assignment): {t_release:.1f} s")
+        print(f"autograde: {len(ids)} submissions, {jobs} worker(s): {wall:.1f} s wall, "
+              f"{wall / len(ids):.2f} s per submission, {60 * len(ids) / wall:.1f} submissions/min")
+        print(f"variants: {', '.join(names)}")
+        print("scores: all as expected" if not wrong else "UNEXPECTED SCORES:\n  " + "\n  ".join(wrong))
+        return 1 if wrong else 0
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

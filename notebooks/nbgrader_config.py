@@ -1,0 +1,41 @@
+"""nbgrader configuration of the Lab 2 course (this folder is the course root).
+
+Layout (nbgrader's defaults): ``source/<assignment>/`` instructor notebooks with
+solutions and hidden tests; ``release/<assignment>/`` the generated student versions
+(committed); ``submitted/<student>/<assignment>/``, ``autograded/``, ``feedback/`` and
+``gradebook.db`` are created by the grading commands and are not committed.
+
+Assignments: ``lab2`` (the teaching notebooks, ungraded) and ``lab2_problems`` (the graded
+Problems 1-3, one notebook). Use ``python -m labkit.course ...`` from the repository
+root rather than calling nbgrader by hand: it sets the run mode and shows progress.
+"""
+
+import os
+
+c = get_config()  # noqa: F821  (provided by traitlets when nbgrader loads this file)
+
+# The course root is this file's folder, wherever the checkout (or a test's copy of it) lives.
+c.CourseDirectory.root = os.path.dirname(os.path.abspath(__file__))
+c.CourseDirectory.course_id = "lab2-kinematics"
+
+# Per-cell time limit while autograding, in seconds. The slowest legitimate cells are the
+# setup cell and the cell that compiles the UR5e model (~1 s each here) and a test cell
+# (labkit.grading stops a student's function after 5 s per call and 15 s per check, so a
+# test cell never runs much longer than that). 30 s leaves a wide margin above all of
+# them; a student's own cell that never ends (an endless loop at the top level) is
+# interrupted after 30 s and the run goes on with the next cell.
+c.Execute.timeout = 30
+c.Execute.interrupt_on_timeout = True
+# (nbgrader always keeps executing after a failing cell, so one broken problem costs only
+# its own points.)
+
+# A runaway print loop in a student's cell must not make the autograded notebook huge.
+c.LimitOutput.max_lines = 200
+
+# Feedback shows every cell's output (including the hidden tests' messages) but not the
+# hidden tests' code, so the hidden configurations can be reused next year.
+c.GenerateFeedback.preprocessors = [
+    "nbgrader.preprocessors.GetGrades",
+    "nbconvert.preprocessors.CSSHTMLHeaderPreprocessor",
+    "nbgrader.preprocessors.ClearHiddenTests",
+]

@@ -1,0 +1,486 @@
+"""Tests of labkit.grading: the checks nbgrader's test cells call, and their feedback.
+
+Every mistaken "student" function here is written independently of the diagnoses in
+labkit.grading, on top of ``modern_robotics`` (MR) and raw MuJoCo, so a passing test
+means the check recognises the mistake as a student would make it, not that it agrees
+with its own recomputation. Fast: the forked calls take milliseconds; the few timeout
+tests use sub-second limits.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+import warnings
+
+import modern_robotics as mr
+import numpy as np
+import pytest
+
+from labkit import grading
+from labkit.grading import CheckFailed
+
+# MR Example 4.3 with L = 1, written out again here (not taken from labkit.robots).
+M6 = np.array([[1, 0, 0, 0], [0, 1, 0, 3], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+S6 = np.array([[0, 0, 1, 0, 0, 0], [0, 1, 0, 0, 0, 0], [-1, 0, 0, 0, 0, 0],
+               [-1, 0, 0, 0, 0, 1], [-1, 0, 0, 0, 0, 2], [0, 1, 0, 0, 0, 0]], dtype=float).T
+ABC = grading.configs("a", "b", "c")
+MANY = grading.configs("b", "c", "d", "e", "f") + grading.random_configs(4, seed=3)
+
+
+def fk_mr(theta):
+    return mr.FKinSpace(M6, S6, np.asarray(theta, dtype=float))
+
+
+def jac_mr(theta):
+    return mr.JacobianSpace(S6, np.asarray(theta, dtype=float))
+
+
+def product(S, theta, order=None):
+    T = np.eye(4)
+    for i in (range(S.shape[1]) if order is None else order):
+        T = T @ mr.MatrixExp6(mr.VecTose3(S[:, i] * theta[i]))
+    return T
+
+
+def fails_with(check, fn, *patterns, configs=MANY, **kw):
+    """Run ``check`` and return its message, asserting it fails and names every pattern."""
+    with pytest.raises(CheckFailed) as info:
+        check(fn, configs, **kw)
+    msg = str(info.value)
+    for p in patterns:
+        assert p in msg, f"{p!r} not in feedback:\n{msg}"
+    return msg
+
+
+# --------------------------------------------------------------------------- configurations
+
+def test_named_configurations_are_the_problem_text_in_radians():
+    a, b, c = ABC
+    assert a.theta.tolist() == [0.0] * 6
+    np.testing.assert_allclose(b.theta, np.array([30, -45, 60, -30, 45, -60]) * math.pi / 180, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(c.theta, np.array([90, 0, -90, 45, -45, 0]) * math.pi / 180, rtol=0, atol=1e-15)
+    assert "(b) theta = [30, -45, 60, -30, 45, -60] deg" in b.describe()
+
+
+def test_random_configurations_ignore_numpy_global_state():
+    np.random.seed(0)
+    first = grading.random_configs(3, seed=7)
+    np.random.seed(123)
+    np.random.rand(10)
+    again = grading.random_configs(3, seed=7)
+    for x, y in zip(first, again):
+        np.testing.assert_array_equal(x.theta, y.theta)
+    assert all(np.all(np.abs(c.theta) <= math.pi) for c in first)
+    assert not np.array_equal(first[0].theta, grading.random_configs(1, seed=8)[0].theta)
+
+
+@pytest.mark.parametrize("bad, exc", [(("z",), ValueError), ((), ValueError)])
+def test_bad_configuration_labels(bad, exc):
+    with pytest.raises(exc):
+        grading.configs(*bad)
+
+
+def test_bad_random_arguments():
+    with pytest.raises(ValueError, match="count"):
+        grading.random_configs(0, seed=1)
+    with pytest.raises(TypeError, match="seed"):
+        grading.random_configs(2, seed=1.5)
+
+
+# --------------------------------------------------------------------------- passing
+
+def test_correct_pose_passes_and_returns_none(capsys):
+    assert grading.check_pose(fk_mr, ABC, reference="six_r") is None
+    assert "fk_mr: correct at all 3 configurations (a, b and c)" in capsys.readouterr().out
+
+
+def test_correct_jacobian_passes(capsys):
+    assert grading.check_jacobian(jac_mr, MANY, reference="six_r") is None
+    assert "correct at all 9 configurations (b, c, d, e, f and 4 random)" in capsys.readouterr().out
+
+
+def test_lookup_by_name_uses_only_that_name():
+    # Whatever else the student's namespace holds (even names the test cell uses) is ignored.
+    namespace = {"fk_6r_poe": fk_mr, "np": None, "grading": None, "theta": "junk", "M": 5}
+    grading.check_pose("fk_6r_poe", ABC, reference="six_r", namespace=namespace)
+
+
+def fk_by_name(theta):
+    return fk_mr(theta)
+
+
+def test_lookup_by_name_defaults_to_the_callers_globals(capsys):
+    grading.check_pose("fk_by_name", ABC, reference="six_r")
+    assert "fk_by_name: correct" in capsys.readouterr().out
+    with pytest.raises(CheckFailed, match="fk_nope is not defined"):
+        grading.check_jacobian("fk_nope", ABC)
+
+
+def test_huge_result_is_described_not_copied():
+    fails_with(grading.check_pose, lambda th: np.zeros((1000, 1000)), "shape (1000, 1000)", configs=ABC)
+
+
+def test_chatty_solution_keeps_its_points(capfd):
+    def chatty(theta):
+        print("computing", theta)
+        print("to stderr", file=sys.stderr)
+        warnings.warn("a warning", RuntimeWarning)
+        os.write(2, b"straight to fd 2\n")
+        np.float64(1.0) / 0.0  # numpy RuntimeWarning
+        return fk_mr(theta)
+
+    grading.check_pose(chatty, ABC, reference="six_r")
+    out, err = capfd.readouterr()
+    assert err == ""
+    assert "computing" not in out and "correct at all 3" in out
+
+
+def test_student_mutating_theta_or_reusing_a_buffer():
+    buf = np.eye(4)
+
+    def mutates(theta):
+        T = fk_mr(theta)
+        theta[:] = 0.0  # must not change what the reference is computed at
+        return T
+
+    def reuses(theta):
+        buf[:] = fk_mr(theta)
+        return buf  # the same array object every call
+
+    grading.check_pose(mutates, MANY, reference="six_r")
+    grading.check_pose(reuses, MANY, reference="six_r")
+
+
+def test_student_global_numpy_state_does_not_leak_into_the_check():
+    old_err, old_print = np.seterr(all="raise"), np.get_printoptions()
+    np.set_printoptions(precision=1, threshold=3)
+    try:
+        msg = fails_with(grading.check_pose, lambda th: fk_mr(np.radians(th)), "degrees", configs=ABC)
+        assert "0.5236" in msg  # the checks format with their own print options
+    finally:
+        np.seterr(**old_err)
+        np.set_printoptions(**old_print)
+
+
+def test_list_and_sympy_like_results_are_accepted():
+    grading.check_pose(lambda th: fk_mr(th).tolist(), ABC, reference="six_r")
+    grading.check_pose(lambda th: np.array(fk_mr(th), dtype=object), ABC, reference="six_r")
+
+
+# --------------------------------------------------------------------------- pose diagnoses
+
+def test_degrees_for_radians():
+    msg = fails_with(grading.check_pose, lambda th: fk_mr(np.radians(th)),
+                     "converted from degrees to radians", "rotation error", "translation error",
+                     "mm", configs=ABC)
+    assert "right at a" in msg  # zero is zero in any unit
+    fails_with(grading.check_pose, lambda th: fk_mr(np.degrees(th)), "as if in degrees")
+
+
+def test_transposed_rotation_and_transposed_matrix():
+    def rt(th):
+        T = fk_mr(th)
+        T[:3, :3] = T[:3, :3].T
+        return T
+
+    fails_with(grading.check_pose, rt, "rotation block is transposed", "translation error 0.000 mm")
+    fails_with(grading.check_pose, lambda th: fk_mr(th).T, "whole matrix is transposed")
+
+
+def test_product_order_and_M_placement():
+    fails_with(grading.check_pose, lambda th: product(S6, th, order=range(5, -1, -1)) @ M6, "reverse order")
+    fails_with(grading.check_pose, lambda th: M6 @ product(S6, th), "M is multiplied on the left")
+    # Body-frame formula with the space screws is the same mistake seen from the other side.
+    fails_with(grading.check_pose, lambda th: mr.FKinBody(M6, S6, th), "M is multiplied on the left")
+    B6 = mr.Adjoint(mr.TransInv(M6)) @ S6
+    fails_with(grading.check_pose, lambda th: product(B6, th) @ M6, "body screws")
+    fails_with(grading.check_pose, lambda th: product(S6, th), "M is missing")
+
+
+def test_screw_conventions():
+    S_plus = S6.copy()
+    S_plus[3:] *= -1  # v = +omega x q
+    fails_with(grading.check_pose, lambda th: mr.FKinSpace(M6, S_plus, th), "v = -omega x q")
+    fails_with(grading.check_pose, lambda th: mr.FKinSpace(M6, S6[[3, 4, 5, 0, 1, 2]], th), "(v, omega)")
+
+
+def test_joint_sign_and_missing_joint():
+    S_flip = S6.copy()
+    S_flip[:, 2] *= -1
+    fails_with(grading.check_pose, lambda th: mr.FKinSpace(M6, S_flip, th), "joint 3 turns the wrong way")
+    fails_with(grading.check_pose, lambda th: product(S6, th, order=range(5)) @ M6,
+               "joint 6", "is missing", "range(5)")
+
+
+def test_naive_translation_of_the_exponential():
+    def naive(th):
+        T = np.eye(4)
+        for i in range(6):
+            E = np.eye(4)
+            E[:3, :3] = mr.MatrixExp3(mr.VecToso3(S6[:3, i] * th[i]))
+            E[:3, 3] = S6[3:, i] * th[i]
+            T = T @ E
+        return T @ M6
+
+    fails_with(grading.check_pose, naive, "v*th")
+
+
+def test_constant_result_and_generic_hints():
+    fails_with(grading.check_pose, lambda th: fk_mr(np.zeros(6)), "same matrix for every theta")
+    # Position wrong by a constant offset: no known mistake, so the generic hint.
+    msg = fails_with(grading.check_pose, lambda th: fk_mr(th) + np.array([[0, 0, 0, 0.01]] * 3 + [[0] * 4]),
+                     "orientation is right but the position is not", "translation error 17.3 mm",
+                     configs=grading.configs("b", "c"))
+    assert "Likely cause" in msg
+
+
+def test_not_a_rotation():
+    fails_with(grading.check_pose, lambda th: fk_mr(th) * np.array([[2, 1, 1, 1]] * 3 + [[0, 0, 0, 1]]),
+               "not a rotation matrix", "with @, not *")
+
+
+# --------------------------------------------------------------------------- bad results
+
+@pytest.mark.parametrize("ret, pattern", [
+    (lambda T: None, "returned None. Did you forget `return`"),
+    (lambda T: T[:3], "shape (3, 4)"),
+    (lambda T: T[:3, :3], "only the rotation"),
+    (lambda T: T.reshape(16), "reshape to (4, 4)"),
+    (lambda T: T[None], "drop the extra axis"),
+    (lambda T: T + 0j, "complex"),
+    (lambda T: T > 0, "booleans"),
+    (lambda T: "T", "returned a str"),
+    (lambda T: (T, T[:3]), "a tuple of 2 items"),
+    (lambda T: T * np.nan, "NaN or inf"),
+])
+def test_bad_return_values(ret, pattern):
+    msg = fails_with(grading.check_pose, lambda th: ret(fk_mr(th)), pattern, configs=ABC)
+    # The same problem at every configuration is said once.
+    assert "At every configuration tested (a, b and c)" in msg
+
+
+def test_exceptions_name_the_student_line():
+    def boom(theta):
+        x = {"a": 1}
+        return x["b"]
+
+    msg = fails_with(grading.check_pose, boom, "raised KeyError: 'b'", "in boom", 'return x["b"]', configs=ABC)
+    assert os.path.join("labkit", "grading.py") not in msg  # only the student's frames
+
+    def not_written(theta):
+        raise NotImplementedError()
+
+    fails_with(grading.check_pose, not_written, "not written yet", configs=ABC)
+
+    def exits(theta):
+        sys.exit(3)
+
+    fails_with(grading.check_pose, exits, "raised SystemExit", configs=ABC)
+
+
+def test_endless_loop_costs_only_its_time_limit_and_is_not_rerun():
+    def forever(theta):
+        while True:
+            pass
+
+    start = time.monotonic()
+    fails_with(grading.check_pose, forever, "did not return within 0.3 s", "Not run after that: b and c",
+               configs=ABC, timeout=0.3)
+    assert time.monotonic() - start < 3
+    start = time.monotonic()
+    fails_with(grading.check_pose, forever, "was not run", configs=ABC, timeout=0.3)
+    assert time.monotonic() - start < 0.5
+
+
+def test_slow_function_hits_the_budget():
+    def slow(theta):
+        time.sleep(0.2)
+        return fk_mr(theta)
+
+    fails_with(grading.check_pose, slow, "all its calls together took more than 0.5 s", configs=MANY, budget=0.5)
+
+
+def test_crash_of_the_process_is_reported():
+    fails_with(grading.check_pose, lambda th: os._exit(3), "exited with code 3", configs=ABC)
+
+
+def test_thread_fallback_without_fork(monkeypatch):
+    monkeypatch.setattr(grading, "_can_fork", lambda: False)
+    grading.check_pose(fk_mr, ABC, reference="six_r")
+
+    def slow(theta):  # ends by itself: an abandoned thread must not spin forever in the test run
+        time.sleep(0.6)
+        return fk_mr(theta)
+
+    fails_with(grading.check_pose, slow, "did not return within 0.2 s", configs=ABC, timeout=0.2)
+
+
+# --------------------------------------------------------------------------- function lookup
+
+def test_missing_function_suggests_the_near_name():
+    with pytest.raises(CheckFailed, match=r"fk_6r_poe is not defined\. Did you name it fk_6r_pose\?"):
+        grading.check_pose("fk_6r_poe", ABC, namespace={"fk_6r_pose": fk_mr})
+
+
+def test_not_callable_and_wrong_signature():
+    with pytest.raises(CheckFailed, match="must be a function, but it is a ndarray"):
+        grading.check_pose("fk_6r_poe", ABC, namespace={"fk_6r_poe": np.eye(4)})
+
+    def two(theta, L):
+        return fk_mr(theta)
+
+    with pytest.raises(CheckFailed, match=r"must take exactly 1 argument \(theta\).*two\(theta, L\)"):
+        grading.check_pose(two, ABC)
+    with pytest.raises(TypeError, match="namespace"):
+        grading.check_function("fk_6r_poe")
+
+
+def test_unknown_reference_and_bad_configurations():
+    with pytest.raises(ValueError, match="unknown pose reference"):
+        grading.check_pose(fk_mr, ABC, reference="seven_r")
+    with pytest.raises(ValueError, match="6 finite joint values"):
+        grading.check_pose(fk_mr, [np.zeros(5)])
+
+
+# --------------------------------------------------------------------------- Jacobian diagnoses
+
+def test_jacobian_mistakes():
+    B6 = mr.Adjoint(mr.TransInv(M6)) @ S6
+    fails_with(grading.check_jacobian, lambda th: mr.JacobianBody(B6, th), "body Jacobian")
+    fails_with(grading.check_jacobian, lambda th: jac_mr(np.radians(th)), "converted from degrees")
+    fails_with(grading.check_jacobian, lambda th: jac_mr(th)[[3, 4, 5, 0, 1, 2]], "rows are swapped")
+    fails_with(grading.check_jacobian, lambda th: jac_mr(th).T, "transposed")
+    S_plus = S6.copy()
+    S_plus[3:] *= -1
+    fails_with(grading.check_jacobian, lambda th: mr.JacobianSpace(S_plus, th), "v = -omega x q")
+    fails_with(grading.check_jacobian, lambda th: S6.copy(), "home screws")
+
+    def one_short(th):
+        J = np.zeros((6, 6))
+        for i in range(6):
+            T = product(S6, th, order=range(max(0, i - 1)))
+            J[:, i] = mr.Adjoint(T) @ S6[:, i]
+        return J
+
+    def inverse_adjoint(th):
+        J = np.zeros((6, 6))
+        for i in range(6):
+            J[:, i] = mr.Adjoint(mr.TransInv(product(S6, th, order=range(i)))) @ S6[:, i]
+        return J
+
+    fails_with(grading.check_jacobian, one_short, "stops one joint early")
+    fails_with(grading.check_jacobian, inverse_adjoint, "adjoint of the inverse")
+
+
+def test_jacobian_report_names_the_wrong_columns():
+    def col5(th):
+        J = jac_mr(th)
+        J[3:, 4] += 0.1
+        return J
+
+    msg = fails_with(grading.check_jacobian, col5, "wrong columns (joint numbers, 1-based): 5 (v)",
+                     "omega rows are right", configs=grading.configs("b"))
+    assert "expected J" in msg and "your     J" in msg
+
+
+def test_jacobian_wrong_shape():
+    fails_with(grading.check_jacobian, lambda th: jac_mr(th)[:, :5], "5 columns", configs=ABC)
+
+
+# --------------------------------------------------------------------------- UR5e (MuJoCo)
+
+@pytest.fixture(scope="module")
+def ur5e():
+    mujoco = pytest.importorskip("mujoco")
+    from labkit import models
+
+    model = models.load_menagerie("universal_robots_ur5e")  # full model, meshes and all
+    return mujoco, model, mujoco.MjData(model)
+
+
+def test_ur5e_reference_is_the_full_model_and_the_poe_chain(ur5e):
+    mujoco, model, data = ur5e
+    from labkit import robots
+
+    chain = robots.ur5e()
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "attachment_site")
+    for cfg in ABC + MANY:
+        data.qpos[:6] = cfg.theta
+        mujoco.mj_kinematics(model, data)
+        ref = grading.ur5e_reference_pose(cfg.theta)
+        np.testing.assert_allclose(ref[:3, :3], data.site_xmat[site].reshape(3, 3), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ref[:3, 3], data.site_xpos[site], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(chain.fk(cfg.theta), ref, rtol=0, atol=1e-9)
+    # (a) by hand from the MJCF: the arm stretches out along base +x = world -x (base turned
+    # 180 deg about z) by 0.425 + 0.392; y offsets 0.138 - 0.131 + 0.127 + 0.1 (site), negated;
+    # height 0.163 of the shoulder minus the 0.1 of wrist 3 pointing down.
+    np.testing.assert_allclose(grading.ur5e_reference_pose(np.zeros(6))[:3, 3], [-0.817, -0.234, 0.063],
+                               rtol=0, atol=1e-12)
+
+
+def _ur5e_fn(ur5e, *, xmat_order="C", frame="site", qpos=lambda th: th, kinematics=True):
+    mujoco, model, data = ur5e
+
+    def fn(theta):
+        data.qpos[:6] = qpos(theta)
+        if kinematics:
+            mujoco.mj_kinematics(model, data)
+        T = np.eye(4)
+        if frame == "site":
+            i = model.site("attachment_site").id
+            T[:3, :3] = data.site_xmat[i].reshape(3, 3, order=xmat_order)
+            T[:3, 3] = data.site_xpos[i]
+        else:
+            i = model.body("wrist_3_link").id
+            T[:3, :3] = data.xmat[i].reshape(3, 3)
+            T[:3, 3] = data.xpos[i]
+        return T
+
+    return fn
+
+
+def test_ur5e_correct_and_mistakes(ur5e, capsys):
+    grading.check_pose(_ur5e_fn(ur5e), MANY, reference="ur5e")
+    assert "correct at all 9" in capsys.readouterr().out
+    fails_with(grading.check_pose, _ur5e_fn(ur5e, xmat_order="F"), "reshape(3, 3)", reference="ur5e")
+    fails_with(grading.check_pose, _ur5e_fn(ur5e, frame="body"), "pose of body wrist_3_link", reference="ur5e")
+    fails_with(grading.check_pose, _ur5e_fn(ur5e, qpos=np.radians), "converted from degrees", reference="ur5e")
+    fails_with(grading.check_pose, _ur5e_fn(ur5e, qpos=lambda th: th[::-1]), "reverse order", reference="ur5e")
+
+
+def test_ur5e_base_frame(ur5e):
+    mujoco, model, data = ur5e
+    site_pose = _ur5e_fn(ur5e)
+
+    def in_base(theta):
+        T = site_pose(theta)
+        b = model.body("base").id
+        Tb = np.eye(4)
+        Tb[:3, :3], Tb[:3, 3] = data.xmat[b].reshape(3, 3), data.xpos[b]
+        return np.linalg.inv(Tb) @ T
+
+    fails_with(grading.check_pose, in_base, "relative to the robot's base body", reference="ur5e")
+
+
+def test_ur5e_forgot_kinematics(ur5e):
+    mujoco, model, _ = ur5e
+    fresh = mujoco.MjData(model)  # never computed: site_xmat is all zeros
+    fn = _ur5e_fn((mujoco, model, fresh), kinematics=False)
+    fails_with(grading.check_pose, fn, "rotation block is all zeros", "mj_kinematics",
+               "same matrix for every theta", reference="ur5e", configs=ABC)
+
+
+# --------------------------------------------------------------------------- nbgrader settings
+
+def test_cell_timeout_leaves_room_above_a_test_cell():
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from labkit.course import default_course_root
+
+    cfg = PyFileConfigLoader("nbgrader_config.py", path=str(default_course_root())).load_config()
+    # A test cell runs at most CHECK_BUDGET in the student's function, plus the reference.
+    assert cfg.Execute.timeout >= 1.5 * grading.CHECK_BUDGET + 5
+    assert grading.CALL_TIMEOUT < grading.CHECK_BUDGET
