@@ -230,7 +230,7 @@ def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
     pose ``M`` at ``qpos = 0``. Hence ``site pose(theta) == chain.fk(theta)`` to rounding.
     Capsules join consecutive joint points (radius ``radius``, default 3 % of the arm's
     size), cylinders/boxes mark revolute/prismatic joints, and a light and (``floor=True``)
-    a checkered floor below the arm make it render well. Geoms do not collide.
+    a checkered floor below the arm's reach make it render well. Geoms do not collide.
 
     Raises ``ValueError`` for a screw with nonzero pitch (``omega . v != 0``), which no
     MuJoCo hinge can express, and for repeated joint names.
@@ -265,7 +265,10 @@ def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
     nocollide = dict(contype=0, conaffinity=0)
     world = spec.worldbody
 
-    lowest = min(p[2] for p in ends) - 2 * radius
+    # The floor goes below everything the arm can reach (the sum of its link lengths from
+    # the base), not just below the home pose, so no configuration disappears under it.
+    reach = sum(np.linalg.norm(b - a) for a, b in zip(ends, ends[1:]))
+    lowest = min(min(p[2] for p in ends), -reach) - 2 * radius
     top = max(p[2] for p in ends)
     world.add_light(name="top", pos=[0.0, 0.0, top + 3 * size], dir=[0.0, 0.0, -1.0],
                     type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=True)

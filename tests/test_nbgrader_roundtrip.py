@@ -15,7 +15,6 @@ timeout), hence ``slow``; the release checks are fast.
 from __future__ import annotations
 
 import csv
-import json
 import re
 import shutil
 import sys
@@ -47,23 +46,7 @@ def course_copy(tmp_path_factory) -> Path:
     return root
 
 
-def _cells(path: Path) -> list[tuple]:
-    nb = nbformat.read(path, as_version=4)
-    out = []
-    for c in nb.cells:
-        meta = dict(c.metadata.get("nbgrader", {}))
-        out.append((c.cell_type, c.source, json.dumps(meta, sort_keys=True)))
-    return out
-
-
 # --------------------------------------------------------------------------- the release
-
-def test_committed_release_is_up_to_date(course_copy):
-    fresh = course_copy / "release" / ASSIGNMENT / "problems.ipynb"
-    assert COMMITTED_RELEASE.is_file(), "no committed release: run `python -m labkit.course release`"
-    assert _cells(COMMITTED_RELEASE) == _cells(fresh), (
-        "notebooks/release/ is out of date with notebooks/source/: run `python -m labkit.course release`")
-
 
 def test_committed_release_has_no_solutions_hidden_tests_or_outputs():
     text = COMMITTED_RELEASE.read_text(encoding="utf-8")
@@ -81,16 +64,6 @@ def test_committed_release_has_no_solutions_hidden_tests_or_outputs():
     assert points == {"p1_visible": 4, "p1_hidden": 6, "p2_visible": 4, "p2_hidden": 6,
                       "p3_visible": 4, "p3_hidden": 6}
     assert all(c.metadata["nbgrader"]["locked"] for c in code if c.metadata.get("nbgrader", {}).get("grade"))
-
-
-def test_release_opens_in_colab_with_the_setup_cell():
-    from labkit.notebook import SETUP_CELL
-
-    nb = nbformat.read(COMMITTED_RELEASE, as_version=4)
-    assert ("https://colab.research.google.com/github/robotics-lab/lab2-kinematics/blob/main/"
-            "notebooks/release/lab2_problems/problems.ipynb") in nb.cells[0].source
-    first_code = next(c for c in nb.cells if c.cell_type == "code")
-    assert first_code.source == SETUP_CELL
 
 
 def test_fixture_submissions_fill_every_stub(course_copy):

@@ -1,0 +1,96 @@
+"""The committed notebooks: setup cells, Colab badges, executed sources, fresh releases.
+
+nbval itself (collected from ``notebooks/source`` by the pytest configuration)
+re-executes every source notebook and compares outputs; these checks keep the
+course consistent around it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from labkit import course
+from labkit.execute import SETUP_TAG, STRIP_TAG, source_notebooks
+from labkit.notebook import SETUP_CELL, colab_badge
+
+REPO = Path(__file__).resolve().parents[1]
+COURSE = REPO / "notebooks"
+SOURCES = source_notebooks()
+IDS = [f"{p.parent.name}/{p.name}" for p in SOURCES]
+SOLUTION_MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "BEGIN HIDDEN TESTS", "END HIDDEN TESTS")
+
+
+def _release_path(source: Path) -> Path:
+    return COURSE / "release" / source.parent.name / source.name
+
+
+def _cells(path: Path) -> list[tuple]:
+    """What a release is made of: cell types, sources and nbgrader metadata."""
+    nb = nbformat.read(path, as_version=4)
+    return [(c.cell_type, c.source, json.dumps(c.metadata.get("nbgrader", {}), sort_keys=True))
+            for c in nb.cells]
+
+
+def test_course_has_both_assignments():
+    assert {p.parent.name for p in SOURCES} == {"lab2", "lab2_problems"}
+    assert len([p for p in SOURCES if p.parent.name == "lab2"]) == 5
+
+
+@pytest.fixture(scope="module")
+def fresh_release(tmp_path_factory) -> Path:
+    """The release generated now from the committed sources, in a throw-away course copy."""
+    root = tmp_path_factory.mktemp("course")
+    shutil.copy(COURSE / "nbgrader_config.py", root / "nbgrader_config.py")
+    for assignment in sorted({p.parent.name for p in SOURCES}):
+        shutil.copytree(COURSE / "source" / assignment, root / "source" / assignment)
+        course.release(assignment, root)
+    return root / "release"
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=IDS)
+def test_committed_release_is_up_to_date(source, fresh_release):
+    committed = _release_path(source)
+    assert committed.is_file(), f"{committed} is missing: run `python3 lab.py release --assignment ...`"
+    fresh = fresh_release / source.parent.name / source.name
+    assert _cells(committed) == _cells(fresh), (
+        f"{committed.relative_to(REPO)} is out of date with its source: "
+        f"run `python3 lab.py release --assignment {source.parent.name}`")
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=IDS)
+def test_release_has_no_solutions_or_outputs(source):
+    release = _release_path(source)
+    text = release.read_text(encoding="utf-8")
+    for marker in SOLUTION_MARKERS:
+        assert marker not in text, f"{marker!r} in {release.relative_to(REPO)}"
+    nb = nbformat.read(release, as_version=4)
+    assert all(not c.outputs for c in nb.cells if c.cell_type == "code")
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=IDS)
+def test_setup_cell_and_colab_badge(source):
+    nb = nbformat.read(source, as_version=4)
+    first_code = next(c for c in nb.cells if c.cell_type == "code")
+    assert first_code.source == SETUP_CELL, "run `python3 lab.py sync-notebooks`"
+    assert {SETUP_TAG, "nbval-ignore-output"} <= set(first_code.metadata.get("tags", []))
+    assert nb.cells[0].cell_type == "markdown"
+    badge = colab_badge(f"notebooks/release/{source.parent.name}/{source.name}")
+    assert badge in nb.cells[0].source
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=IDS)
+def test_source_is_committed_executed_and_small(source):
+    nb = nbformat.read(source, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.execution_count is not None for c in code), "execute it: python -m labkit.execute inplace"
+    for c in code:
+        tags = set(c.metadata.get("tags", []))
+        if STRIP_TAG in tags:
+            assert not c.outputs, "a strip-output cell kept its outputs"
+            assert "nbval-ignore-output" in tags, "a stripped cell must not be compared by nbval"
+    assert source.stat().st_size < 400_000, "keep committed notebooks small (strip videos)"
