@@ -42,10 +42,13 @@ def ensure_env(extras: str) -> None:
     if not PY.exists():
         say(f"creating virtual environment {VENV.relative_to(ROOT)}/")
         venv.EnvBuilder(with_pip=True).create(VENV)
-    stamp = VENV / f".labkit-{extras}"
     digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
-    if stamp.exists() and stamp.read_text() == digest:
+    # The test extra includes the notebook one, so either stamp will do for notebooks.
+    covering = ["test"] if extras == "test" else [extras, "test"]
+    if any((VENV / f".labkit-{e}").is_file() and (VENV / f".labkit-{e}").read_text() == digest
+           for e in covering):
         return
+    stamp = VENV / f".labkit-{extras}"
     say(f"installing labkit[{extras}] and its dependencies (first run: about a minute)")
     run([PY, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--upgrade", "pip"])
     rc = run([PY, "-m", "pip", "install", "-q", "--disable-pip-version-check", "-e", f".[{extras}]"],
