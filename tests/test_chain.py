@@ -12,6 +12,7 @@ import math
 
 import modern_robotics as mr
 import numpy as np
+from oracles import random_rotation
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -23,16 +24,6 @@ from labkit.chain import Chain
 DEG = math.pi / 180
 
 # --------------------------------------------------------------------------- random chains
-
-
-def random_rotation(rng):
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def random_chain(rng, n=None, p_prismatic=0.25, pitch=True):

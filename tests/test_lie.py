@@ -18,6 +18,7 @@ import math
 
 import modern_robotics as mr
 import numpy as np
+from oracles import random_rotation
 import pytest
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
@@ -49,17 +50,6 @@ def unit_vectors(draw):
     n = np.linalg.norm(v)
     assume(n > 0.1)
     return v / n
-
-
-def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """Uniform random rotation from a normalised quaternion (closed form, no labkit)."""
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def random_transform(rng: np.random.Generator, scale: float = 2.0) -> np.ndarray:
