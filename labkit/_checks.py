@@ -36,7 +36,13 @@ def as_float_array(x, name: str) -> np.ndarray:
 
 
 def shape_str(shape) -> str:
-    return "(" + ", ".join(str(s) for s in shape) + ")"
+    """A shape as Python writes the tuple: ``(3, 4)``, ``(5,)``, ``()``."""
+    return str(tuple(int(s) for s in shape))
+
+
+def _where(index) -> str:
+    """`` (batch element (i, j))`` naming a batch element in a message; ``""`` unbatched."""
+    return f" (batch element {tuple(int(i) for i in index)})" if len(index) else ""
 
 
 def check_trailing(arr: np.ndarray, trailing: tuple[int, ...], name: str, what: str) -> np.ndarray:
@@ -54,11 +60,13 @@ def rotation(R, name: str = "R") -> np.ndarray:
     R = check_trailing(as_float_array(R, name), (3, 3), name, "a 3x3 rotation matrix")
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
     if np.any(err > ROTATION_TOL):
-        raise ValueError(f"{name} is not a rotation matrix: R^T R differs from the identity by "
-                         f"{float(np.max(err)):.3g} (tolerance {ROTATION_TOL:g})")
-    det = np.linalg.det(R)
+        i = np.unravel_index(np.argmax(err), err.shape)   # the worst element of a batch
+        raise ValueError(f"{name} is not a rotation matrix{_where(i)}: R^T R differs from the "
+                         f"identity by {float(err[i]):.3g} (tolerance {ROTATION_TOL:g})")
+    det = np.asarray(np.linalg.det(R))
     if np.any(det < 0):
-        raise ValueError(f"{name} is not a rotation matrix: det(R) = {float(np.min(det)):.3g}; "
+        i = np.unravel_index(np.argmin(det), det.shape)
+        raise ValueError(f"{name} is not a rotation matrix{_where(i)}: det(R) = {float(det[i]):.3g}; "
                          "a reflection (det -1) is not in SO(3)")
     return R
 
@@ -67,8 +75,10 @@ def transform(T, name: str = "T") -> np.ndarray:
     """Validate a homogeneous transform in SE(3) (or a batch ``(..., 4, 4)``)."""
     T = check_trailing(as_float_array(T, name), (4, 4), name, "a 4x4 homogeneous transform")
     bottom = T[..., 3, :]
-    if np.any(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])) > ROTATION_TOL):
-        raise ValueError(f"{name} is not in SE(3): its last row must be [0, 0, 0, 1], "
-                         f"got {np.array2string(bottom.reshape(-1, 4)[0], precision=4)}")
+    err = np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=-1)
+    if np.any(err > ROTATION_TOL):
+        i = np.unravel_index(np.argmax(err), err.shape)
+        raise ValueError(f"{name} is not in SE(3){_where(i)}: its last row must be [0, 0, 0, 1], "
+                         f"got {np.array2string(bottom[i], precision=4)}")
     rotation(T[..., :3, :3], f"the rotation block {name}[:3, :3]")
     return T

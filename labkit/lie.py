@@ -59,11 +59,16 @@ def unskew(W) -> np.ndarray:
 
     ``W``: shape ``(..., 3, 3)``; must be skew-symmetric to 1e-6. Returns ``(..., 3)``.
     """
-    W = _checks.check_trailing(_checks.as_float_array(W, "W"), (3, 3), "W", "a 3x3 skew-symmetric matrix")
-    asym = np.abs(W + np.swapaxes(W, -1, -2)).max()
+    return _vee(_skew_matrix(W, "W"))
+
+
+def _skew_matrix(W, name: str) -> np.ndarray:
+    """``W`` validated as a (batch of) 3x3 skew-symmetric matrices, to 1e-6."""
+    W = _checks.check_trailing(_checks.as_float_array(W, name), (3, 3), name, "a 3x3 skew-symmetric matrix")
+    asym = np.abs(W + np.swapaxes(W, -1, -2)).max(initial=0.0)   # initial: empty batches
     if asym > _checks.ROTATION_TOL:
-        raise ValueError(f"W is not skew-symmetric: W + W^T has an entry of size {asym:.3g}")
-    return _vee(W)
+        raise ValueError(f"{name} is not skew-symmetric: {name} + {name}^T has an entry of size {asym:.3g}")
+    return W
 
 
 def _vee(W: np.ndarray) -> np.ndarray:
@@ -119,14 +124,16 @@ def rodrigues(omega_hat_skew, theta) -> np.ndarray:
     ``omega_hat_skew``: ``(3, 3)`` skew matrix of a *unit* axis; ``theta``: angle in rad.
     Returns the ``(3, 3)`` rotation. Same result as ``exp_so3(unskew(W) * theta)``.
     """
-    W = _checks.check_trailing(_checks.as_float_array(omega_hat_skew, "omega_hat_skew"), (3, 3),
-                               "omega_hat_skew", "a 3x3 skew-symmetric matrix")
-    w = unskew(W)
-    n = _norm(w)
-    if np.any(np.abs(n - 1) > _checks.ROTATION_TOL):
+    W = _skew_matrix(omega_hat_skew, "omega_hat_skew")
+    w = _vee(W)
+    off = np.abs(_norm(w) - 1)
+    if np.any(off > _checks.ROTATION_TOL):
+        worst = float(_norm(w).reshape(-1)[np.argmax(off)])
         raise ValueError(f"omega_hat_skew must be the skew matrix of a unit axis; its axis has norm "
-                         f"{float(np.max(n)):.6g}. For non-unit exponential coordinates use exp_so3.")
-    th = _checks.as_float_array(theta, "theta")[..., None, None]
+                         f"{worst:.6g}. For non-unit exponential coordinates use exp_so3.")
+    th = _checks.as_float_array(theta, "theta")
+    _batch_shape(W.shape[:-2], th.shape, "omega_hat_skew", "theta")
+    th = th[..., None, None]
     return np.eye(3) + np.sin(th) * W + (1 - np.cos(th)) * (W @ W)
 
 
@@ -195,11 +202,14 @@ def _angle(R: np.ndarray) -> np.ndarray:
 def rotation_distance(R1, R2) -> np.ndarray:
     """Angle in rad, ``[0, pi]``, of ``R1^T R2``: the geodesic distance between rotations.
 
+    ``R1``, ``R2``: ``(..., 3, 3)`` rotations, batch shapes broadcast; returns ``(...)``.
+
     Computed with atan2 of the sine and cosine parts, which stays accurate for tiny
     differences where ``arccos((tr - 1)/2)`` would return 0 or ~1e-8 of noise.
     """
     R1 = _checks.rotation(R1, "R1")
     R2 = _checks.rotation(R2, "R2")
+    _batch_shape(R1.shape[:-2], R2.shape[:-2], "R1", "R2")
     return _angle(np.swapaxes(R1, -1, -2) @ R2)
 
 
@@ -209,7 +219,7 @@ def make_transform(R, p) -> np.ndarray:
     """``[[R, p], [0, 1]]`` from a rotation ``(..., 3, 3)`` and a position ``(..., 3)``."""
     R = _checks.rotation(R, "R")
     p = _checks.check_trailing(_checks.as_float_array(p, "p"), (3,), "p", "a position 3-vector")
-    shape = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
+    shape = _batch_shape(R.shape[:-2], p.shape[:-1], "R", "p")
     T = np.zeros(shape + (4, 4))
     T[..., :3, :3] = R
     T[..., :3, 3] = p
@@ -236,7 +246,18 @@ def exp_se3(S, theta=1.0) -> np.ndarray:
     """
     S = _checks.check_trailing(_checks.as_float_array(S, "S"), (6,), "S", "a screw/twist 6-vector (omega, v)")
     th = _checks.as_float_array(theta, "theta")
+    _batch_shape(S.shape[:-1], th.shape, "S", "theta")
     return _exp_se3(S * th[..., None])
+
+
+def _batch_shape(a, b, name_a: str, name_b: str) -> tuple[int, ...]:
+    """The broadcast of two batch shapes, or a ValueError naming both arguments."""
+    try:
+        return np.broadcast_shapes(a, b)
+    except ValueError:
+        raise ValueError(f"the batch shapes of {name_a} {_checks.shape_str(a)} and {name_b} "
+                         f"{_checks.shape_str(b)} do not broadcast; give one {name_b} per "
+                         f"{name_a} or a single one of either") from None
 
 
 def _exp_se3(xi: np.ndarray) -> np.ndarray:
@@ -331,12 +352,12 @@ def rot_x(angle) -> np.ndarray:
 
 
 def rot_y(angle) -> np.ndarray:
-    """Rotation about y by ``angle`` rad."""
+    """Rotation about y by ``angle`` rad; ``(..., 3, 3)`` for an angle of shape ``(...)``."""
     return _axis_rotation(angle, "angle", 2, 0)
 
 
 def rot_z(angle) -> np.ndarray:
-    """Rotation about z by ``angle`` rad."""
+    """Rotation about z by ``angle`` rad; ``(..., 3, 3)`` for an angle of shape ``(...)``."""
     return _axis_rotation(angle, "angle", 0, 1)
 
 

@@ -14,7 +14,7 @@ import numbers
 import numpy as np
 
 from labkit import _checks
-from labkit.chain import Chain, joint_angles
+from labkit.chain import Chain, joint_angles, joint_limits
 
 __all__ = ["plot_frame", "plot_chain", "plot_workspace", "workspace_points", "error_table",
            "set_equal_3d", "axes3d"]
@@ -125,11 +125,7 @@ def _sampling_limits(chain: Chain, limits) -> np.ndarray:
         if chain.limits is not None:
             return np.asarray(chain.limits, dtype=float)
         return np.tile([-np.pi, np.pi], (chain.n, 1))
-    lim = _checks.as_float_array(limits, "limits")
-    if lim.shape != (chain.n, 2) or np.any(lim[:, 0] > lim[:, 1]):
-        raise ValueError(f"limits must be a ({chain.n}, 2) array of [lower, upper] rows with "
-                         f"lower <= upper, got shape {_checks.shape_str(lim.shape)}")
-    return lim
+    return joint_limits(limits, chain.n, chain.joint_names)
 
 
 def workspace_points(chain: Chain, n: int = 2000, seed: int | None = 0, limits=None):

@@ -242,6 +242,8 @@ def frame_camera(model, qpos=None, *, data=None, azimuth: float | None = None,
     if data is not None and qpos is not None:
         raise ValueError("pass either qpos or data to frame_camera, not both")
     if data is not None:
+        if not isinstance(data, mujoco.MjData):
+            raise TypeError(f"data must be a mujoco.MjData, got {type(data).__name__}")
         corners = _geom_corners(model, data, ids) if ids.size else np.zeros((0, 3))
     else:
         addr = joint_qpos_indices(model, joints)

@@ -78,8 +78,15 @@ class Kinematics:
             if not ids:
                 raise ValueError("the model has no hinge or slide joint to drive")
         else:
-            if isinstance(joints, str) or not all(isinstance(j, str) for j in joints):
+            try:
+                joints = tuple(joints) if not isinstance(joints, str) else None
+            except TypeError:
+                joints = None
+            if joints is None or not all(isinstance(j, str) for j in joints):
                 raise TypeError("joints must be a sequence of joint names, e.g. ['joint1', 'joint2']")
+            if len(joints) == 0:
+                raise ValueError("joints is empty; name at least one hinge or slide joint "
+                                 "(or pass joints=None for all of them)")
             ids = [_lookup(model, mujoco.mjtObj.mjOBJ_JOINT, "joint", j, model.njnt) for j in joints]
             if len(set(ids)) != len(ids):
                 raise ValueError(f"joints lists a joint twice: {list(joints)}")
@@ -261,6 +268,11 @@ def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
     spec = mujoco.MjSpec()
     spec.modelname = name or "".join(c if c.isalnum() else "_" for c in chain.name).strip("_") or "chain"
     spec.compiler.degree = False
+    # Geoms are only visuals, but MuJoCo derives each body's mass and inertia from them and
+    # refuses moving bodies with (near) zero inertia: the case for a chain whose joints and
+    # end effector all sit at the origin (a wrist, or one joint with M = I). A tiny floor
+    # keeps such chains compilable and leaves every other body's mass as it is.
+    spec.compiler.boundmass, spec.compiler.boundinertia = 1e-9, 1e-12
     link_rgba, joint_rgba = [0.85, 0.55, 0.15, 1.0], [0.2, 0.3, 0.8, 1.0]
     nocollide = dict(contype=0, conaffinity=0)
     world = spec.worldbody

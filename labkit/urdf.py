@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 import pathlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -271,7 +272,7 @@ def snap_rpy(rpy, tol: float = 1e-4) -> tuple[float, float, float]:
     Exported CAD files round angles (``1.5708`` for pi/2, ``3.14159`` for pi); snapping
     removes that ~1e-6 rad rounding. Angles farther from a multiple are kept as they are.
     """
-    if not (isinstance(tol, (int, float)) and 0 <= tol < math.pi / 4):
+    if isinstance(tol, bool) or not (isinstance(tol, numbers.Real) and 0 <= tol < math.pi / 4):
         raise ValueError(f"snap tolerance must be a number in [0, pi/4), got {tol!r}")
     out = []
     for a in rpy:

@@ -652,7 +652,7 @@ def _T(R=np.eye(3), last=(0, 0, 0, 1)):
 
 BAD = [
     # (call, exception, message fragment)
-    (lambda: lk.skew([1.0, 2.0]), ValueError, r"omega must be a 3-vector.*got shape \(2\)"),
+    (lambda: lk.skew([1.0, 2.0]), ValueError, r"omega must be a 3-vector of shape \(3,\).*got shape \(2,\)"),
     (lambda: lk.skew(np.zeros((3, 2))), ValueError, r"omega .*shape \(3, 2\)"),
     (lambda: lk.skew(NAN3), ValueError, "omega contains NaN"),
     (lambda: lk.skew(INF3), ValueError, "omega contains NaN or inf"),
@@ -682,7 +682,7 @@ BAD = [
     (lambda: lk.rotation_angle(REFLECTION), ValueError, "R is not a rotation"),
     (lambda: lk.rotation_distance(SHEAR, np.eye(3)), ValueError, "R1 is not a rotation"),
     (lambda: lk.rotation_distance(np.eye(3), REFLECTION), ValueError, "R2 is not a rotation"),
-    (lambda: lk.exp_se3(np.zeros(5), 1.0), ValueError, r"S must be a screw.*\(5\)"),
+    (lambda: lk.exp_se3(np.zeros(5), 1.0), ValueError, r"S must be a screw.*\(5,\)"),
     (lambda: lk.exp_se3(np.zeros(6), float("inf")), ValueError, "theta contains NaN"),
     (lambda: lk.exp_se3(np.zeros(6), "1"), TypeError, "theta"),
     (lambda: lk.exp_se3(np.zeros(6), None), TypeError, "theta"),
@@ -727,3 +727,47 @@ def test_rotation_tolerance_is_documented_value():
     lk.log_so3(R * (1 + 0.2 * _checks.ROTATION_TOL))
     with pytest.raises(ValueError, match="not a rotation"):
         lk.log_so3(R * (1 + 100 * _checks.ROTATION_TOL))
+
+
+def test_bad_member_of_batch_is_named_and_shown():
+    """A batch error says which element is bad and shows that element, not the first one."""
+    Rs = np.stack([np.eye(3), np.eye(3), REFLECTION])
+    with pytest.raises(ValueError, match=r"R is not a rotation matrix \(batch element \(2,\)\): det"):
+        lk.log_so3(Rs)
+    with pytest.raises(ValueError, match=r"R is not a rotation matrix \(batch element \(1, 0\)\): R\^T R"):
+        lk.rotation_angle(np.stack([Rs[:2], [SHEAR, np.eye(3)]]))
+    Ts = np.stack([np.eye(4), np.eye(4), _T(last=(0, 0, 0, 3))])
+    with pytest.raises(ValueError, match=r"batch element \(2,\)\): its last row .* got \[0\. 0\. 0\. 3\.\]"):
+        lk.inverse(Ts)
+    # A single matrix keeps the short message.
+    with pytest.raises(ValueError, match=r"^R is not a rotation matrix: det"):
+        lk.log_so3(REFLECTION)
+
+
+def test_empty_batches_are_fine():
+    assert lk.unskew(np.zeros((0, 3, 3))).shape == (0, 3)
+    assert lk.log_so3(np.zeros((0, 3, 3))).shape == (0, 3)
+    assert lk.adjoint(np.zeros((0, 4, 4))).shape == (0, 6, 6)
+
+
+def test_rodrigues_names_its_own_argument():
+    with pytest.raises(ValueError, match="omega_hat_skew is not skew-symmetric"):
+        lk.rodrigues(np.ones((3, 3)), 1.0)
+    # In a batch the reported norm is the offending axis's, not the largest one.
+    W = lk.skew(np.array([[0, 0, 1.0], [0, 0, 0.5]]))
+    with pytest.raises(ValueError, match="its axis has norm 0.5"):
+        lk.rodrigues(W, 1.0)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: lk.exp_se3(np.zeros((4, 6)), np.zeros(5)), r"batch shapes of S \(4,\) and theta \(5,\)"),
+    (lambda: lk.make_transform(np.stack([np.eye(3)] * 2), np.zeros((5, 3))),
+     r"batch shapes of R \(2,\) and p \(5,\)"),
+    (lambda: lk.rotation_distance(np.stack([np.eye(3)] * 2), np.stack([np.eye(3)] * 3)),
+     r"batch shapes of R1 \(2,\) and R2 \(3,\)"),
+    (lambda: lk.rodrigues(lk.skew(np.eye(3)[:2]), [1.0, 2.0, 3.0]),
+     r"batch shapes of omega_hat_skew \(2,\) and theta \(3,\)"),
+])
+def test_batch_shape_mismatch_names_both_arguments(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

@@ -130,3 +130,11 @@ def test_error_table():
     assert cells[(0, 1)].get_text().get_text() == "rot [deg]"
     with pytest.raises(ValueError, match=r"\(2, 2\)"):
         plot.error_table(["a", "b"], ["x", "y"], np.zeros((2, 3)))
+
+
+def test_workspace_limits_error_names_the_joint():
+    chain = three_r()
+    with pytest.raises(ValueError, match=r"row 2 \(joint 3 \('joint3'\)\)"):
+        plot.workspace_points(chain, 10, limits=[[-1, 1], [-1, 1], [1, -1]])
+    with pytest.raises(ValueError, match=r"limits must be an \(3, 2\) array"):
+        plot.workspace_points(chain, 10, limits=[[-1, 1]])

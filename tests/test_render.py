@@ -229,3 +229,11 @@ def test_show_outside_notebook_warns_once(monkeypatch, student):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         render.show_image(frames[0])
+
+
+def test_frame_camera_checks_data(so101):
+    with pytest.raises(TypeError, match="data must be a mujoco.MjData, got int"):
+        render.frame_camera(so101, data=3)
+    d = mujoco.MjData(so101)
+    mujoco.mj_kinematics(so101, d)
+    assert render.frame_camera(so101, data=d).distance > 0

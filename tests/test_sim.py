@@ -172,3 +172,29 @@ def test_kinematics_errors(so101_kin):
         sim.Kinematics(free, joints=["f"])
     with pytest.raises(FileNotFoundError):
         sim.so101_kinematics("/nonexistent/scene.xml")
+
+
+@pytest.mark.parametrize("S", [
+    np.array([0, 0, 1, 0, 0, 0.0]),                                # one joint, M = I
+    np.array([[0, 0, 1, 0, 0, 0], [0, 1, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0.0]]).T,  # a wrist
+])
+def test_chain_at_the_origin_compiles(S):
+    """All joints and the end effector at the origin: the visual geoms have no size to speak
+    of, and MuJoCo used to refuse the bodies' zero inertia."""
+    chain = Chain(S, np.eye(4))
+    kin = sim.Kinematics(sim.chain_to_model(chain))
+    th = np.random.default_rng(3).uniform(-2, 2, (5, chain.n))
+    np.testing.assert_allclose(kin.pose(th, site=sim.EE_SITE), chain.fk(th), atol=1e-12)
+
+
+def test_empty_joint_list_is_rejected():
+    model = sim.chain_to_model(robots.three_r())
+    with pytest.raises(ValueError, match="joints is empty"):
+        sim.Kinematics(model, joints=[])
+    with pytest.raises(ValueError, match="joints is empty"):
+        sim.chain_from_model(model, ee_site=sim.EE_SITE, joints=())
+    # A generator of names is a sequence too (it used to be consumed by the type check).
+    kin = sim.Kinematics(model, joints=(f"joint{i}" for i in (1, 2, 3)))
+    assert kin.joint_names == ("joint1", "joint2", "joint3")
+    with pytest.raises(TypeError, match="joints must be a sequence of joint names"):
+        sim.Kinematics(model, joints=3)

@@ -278,3 +278,9 @@ def test_source_types(tmp_path):
         parse_urdf(tmp_path / "missing.urdf")
     with pytest.raises(TypeError, match="URDF file path or an XML string"):
         parse_urdf(42)
+
+
+def test_snap_tolerance_accepts_numpy_scalars():
+    assert snap_rpy((1.5708, 0.0, 0.0), np.float32(1e-4))[0] == math.pi / 2
+    with pytest.raises(ValueError, match="snap tolerance"):
+        snap_rpy((0.0, 0.0, 0.0), True)
