@@ -6,8 +6,9 @@ Space form: ``T(theta) = exp([S1] th1) ... exp([Sn] thn) M``. Body form:
 tuple of ``n`` 6-vectors is accepted too (each element one screw).
 
 Screw axes must be normalised: a unit ``omega`` (revolute, any pitch), or
-``omega = 0`` with a unit ``v`` (prismatic). Anything else is almost always a
-typo, so it is rejected rather than silently scaling the joint variable.
+``omega = 0`` with a unit ``v`` (prismatic), to 1e-6 (and are then scaled to unit
+norm exactly). Anything further off is almost always a typo, so it is rejected
+rather than silently scaling the joint variable.
 
 ``theta`` of shape ``(n,)`` gives one result (``(4, 4)`` or ``(6, n)``); shape
 ``(N, n)`` gives a stacked batch ``(N, 4, 4)`` / ``(N, 6, n)``, computed with
@@ -16,6 +17,7 @@ array operations over the batch (the only Python loop is over the n joints).
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -25,7 +27,7 @@ from labkit import _checks
 from labkit.lie import _adjoint, _inverse, _log_se3, _skew
 
 __all__ = ["Chain", "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd",
-           "screw_list", "joint_angles", "axis_points"]
+           "screw_list", "joint_angles", "joint_limits", "axis_points"]
 
 _UNIT_TOL = 1e-6
 
@@ -55,17 +57,32 @@ def screw_list(S_list, name: str = "S_list") -> np.ndarray:
                          f"got shape {_checks.shape_str(arr.shape)}.{hint}")
     if arr.shape[1] == 0:
         raise ValueError(f"{name} has no screws (shape (6, 0))")
+    bad = _not_screw_axes(arr)
+    if bad.size:
+        i = int(bad[0])
+        hint = ""
+        if is_sequence and arr.shape == (6, 6) and not _not_screw_axes(arr.T).size:
+            hint = (f" A list is read as one screw per element; if its rows are the 6 components "
+                    f"(screws as columns), pass np.array({name}) instead.")
+        raise ValueError(
+            f"{name} column {i} (joint {i + 1}) = {np.array2string(arr[:, i], precision=4)} is not a "
+            f"screw axis: |omega| = {np.linalg.norm(arr[:3, i]):.6g}. Expected |omega| = 1 (revolute) "
+            f"or omega = 0 with |v| = 1 (prismatic).{hint}")
+    # Axes typed to ~6 digits pass the 1e-6 check; scale each screw so its axis is unit
+    # to machine precision (the kernels rely on |omega| = 1 exactly). Scaling the whole
+    # column keeps the axis line (q = omega x v) and the pitch unchanged.
     w_norm = np.linalg.norm(arr[:3], axis=0)
-    v_norm = np.linalg.norm(arr[3:], axis=0)
-    for i in range(arr.shape[1]):
-        unit_w = abs(w_norm[i] - 1) < _UNIT_TOL
-        prismatic = w_norm[i] < _UNIT_TOL and abs(v_norm[i] - 1) < _UNIT_TOL
-        if not (unit_w or prismatic):
-            raise ValueError(
-                f"{name} column {i} (joint {i + 1}) = {np.array2string(arr[:, i], precision=4)} is not a "
-                f"screw axis: |omega| = {w_norm[i]:.6g}. Expected |omega| = 1 (revolute) or omega = 0 "
-                f"with |v| = 1 (prismatic).")
-    return arr
+    scale = np.where(w_norm > 0.5, w_norm, np.linalg.norm(arr[3:], axis=0))
+    return arr / scale
+
+
+def _not_screw_axes(S: np.ndarray) -> np.ndarray:
+    """Indices of the columns of a ``(6, n)`` array that are not normalised screw axes."""
+    w_norm = np.linalg.norm(S[:3], axis=0)
+    v_norm = np.linalg.norm(S[3:], axis=0)
+    unit_w = np.abs(w_norm - 1) < _UNIT_TOL
+    prismatic = (w_norm < _UNIT_TOL) & (np.abs(v_norm - 1) < _UNIT_TOL)
+    return np.flatnonzero(~(unit_w | prismatic))
 
 
 def joint_angles(theta, n: int, name: str = "theta") -> np.ndarray:
@@ -78,6 +95,21 @@ def joint_angles(theta, n: int, name: str = "theta") -> np.ndarray:
                              f"{n} screws; expected shape ({n},) or (N, {n})")
         raise ValueError(f"{name} must have shape ({n},) or (N, {n}), got {got}")
     return th
+
+
+def joint_limits(limits, n: int, joint_names=None, name: str = "limits") -> np.ndarray:
+    """``limits`` as an ``(n, 2)`` float array of ``[lower, upper]`` rows (rad / m), lower <= upper."""
+    lim = _checks.as_float_array(limits, name)
+    if lim.shape != (n, 2):
+        raise ValueError(f"{name} must be an ({n}, 2) array of [lower, upper] rows with lower <= upper, "
+                         f"got shape {_checks.shape_str(lim.shape)}")
+    bad = np.flatnonzero(lim[:, 0] > lim[:, 1])
+    if bad.size:
+        i = int(bad[0])
+        joint = f" ({joint_names[i]!r})" if joint_names else ""
+        raise ValueError(f"{name} must be [lower, upper] rows with lower <= upper; row {i} (joint "
+                         f"{i + 1}{joint}) is [{lim[i, 0]:g}, {lim[i, 1]:g}]")
+    return lim
 
 
 def _home(M, name: str = "M") -> np.ndarray:
@@ -302,7 +334,7 @@ def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
         raise ValueError(f"frame must be 'space' or 'body', got {frame!r}")
     if not callable(fk):
         raise TypeError(f"fk must be a function theta -> 4x4 pose, got {type(fk).__name__}")
-    if not (isinstance(h, (int, float)) and 0 < h < 1e-1):
+    if isinstance(h, bool) or not (isinstance(h, numbers.Real) and 0 < h < 1e-1):
         raise ValueError(f"h must be a small positive step (e.g. 1e-6), got {h!r}")
     th = _checks.as_float_array(theta, "theta")
     if th.ndim != 1:
@@ -354,13 +386,12 @@ class Chain:
             raise TypeError("joint_names must all be strings")
         if len(names) != n:
             raise ValueError(f"joint_names has {len(names)} names but S_list has {n} screws")
+        for attr in ("name", "ee_name"):
+            if not isinstance(getattr(self, attr), str):
+                raise TypeError(f"{attr} must be a string, got {type(getattr(self, attr)).__name__}")
         limits = self.limits
         if limits is not None:
-            limits = _checks.as_float_array(limits, "limits")
-            if limits.shape != (n, 2) or np.any(limits[:, 0] > limits[:, 1]):
-                raise ValueError(f"limits must be an ({n}, 2) array of [lower, upper] rows with "
-                                 f"lower <= upper, got shape {_checks.shape_str(limits.shape)}")
-            limits = limits.copy()
+            limits = joint_limits(limits, n, names).copy()
             limits.setflags(write=False)
         S, M = S.copy(), M.copy()
         S.setflags(write=False)
@@ -398,7 +429,7 @@ class Chain:
         return _compose_space(self.S_list, th, None, True, self._consts)[1]
 
     def fk_and_jacobian(self, theta):
-        """Both in one pass: ``(T, J_s)``."""
+        """Both in one pass: ``(T, J_s)``, shapes as :meth:`fk` and :meth:`jacobian`."""
         th = joint_angles(theta, self.n)
         return _compose_space(self.S_list, th, self.M, True, self._consts)
 
@@ -428,8 +459,9 @@ class Chain:
         rows = [f"Chain {self.name!r}: {self.n} joints, end effector {self.ee_name!r}",
                 "  joint            type        omega                      v"]
         for i, (nm, tp) in enumerate(zip(self.joint_names, self.joint_types)):
-            w = np.array2string(self.S_list[:3, i], precision=4, suppress_small=True, sign=" ")
-            v = np.array2string(self.S_list[3:, i], precision=4, suppress_small=True, sign=" ")
+            # "+ 0.0" turns -0.0 into 0.0, so tiny negative rounding prints as 0.
+            w = np.array2string(self.S_list[:3, i] + 0.0, precision=4, suppress_small=True, sign=" ")
+            v = np.array2string(self.S_list[3:, i] + 0.0, precision=4, suppress_small=True, sign=" ")
             rows.append(f"  {nm:<16} {tp:<11} {w:<26} {v}")
         rows.append("  M =")
         rows += ["    " + line for line in

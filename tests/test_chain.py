@@ -209,6 +209,12 @@ def test_jacobian_fd_validation():
         lk.jacobian_fd(chain.fk, np.zeros((2, 3)))
     with pytest.raises(ValueError, match="fk\\(theta\\)"):
         lk.jacobian_fd(lambda th: np.ones((4, 4)), np.zeros(3))
+    with pytest.raises(ValueError, match="h must be a small positive step"):
+        lk.jacobian_fd(chain.fk, np.zeros(3), h=True)
+    # Any real scalar is a step, numpy's float32 included.
+    th = np.array([0.3, -0.5, 0.8])
+    np.testing.assert_allclose(lk.jacobian_fd(chain.fk, th, h=np.float32(1e-5)), chain.jacobian(th),
+                               atol=1e-8)
 
 
 # --------------------------------------------------------------------------- LAB_SPEC example
@@ -412,3 +418,94 @@ def test_joint_frames_follow_the_axes():
             np.testing.assert_allclose(J[3:, i], d, atol=1e-14)
     with pytest.raises(ValueError, match="single configuration"):
         chain.joint_frames(np.zeros((2, 6)))
+
+
+def test_limits_error_names_the_reversed_row():
+    S, M = _S3()
+    with pytest.raises(ValueError, match=r"row 1 \(joint 2 \('b'\)\) is \[1, -1\]"):
+        Chain(S, M, joint_names=("a", "b", "c"), limits=[[-1, 1], [1, -1], [0, 1]])
+
+
+def test_name_and_ee_name_must_be_strings():
+    S, M = _S3()
+    with pytest.raises(TypeError, match="name must be a string"):
+        Chain(S, M, name=3)
+    with pytest.raises(TypeError, match="ee_name must be a string"):
+        Chain(S, M, ee_name=None)
+
+
+def test_six_by_six_list_of_rows_gets_a_hint():
+    """A 6x6 nested list is read as six screws; when its transpose is a valid screw list the
+    student most likely wrote the columns as rows, and the error says so."""
+    S = robots.six_r().S_list
+    with pytest.raises(ValueError, match=r"read as one screw per element.*np\.array\(S_list\)"):
+        lk.fk_space(S.tolist(), np.eye(4), np.zeros(6))
+    np.testing.assert_array_equal(lk.fk_space(np.array(S.tolist()), np.eye(4), np.zeros(6)), np.eye(4))
+    # No hint when the list is not a transposed screw list.
+    bad = [[0, 0, 2, 0, 0, 0]] * 6
+    with pytest.raises(ValueError, match=r"\(prismatic\)\.$"):
+        lk.fk_space(bad, np.eye(4), np.zeros(6))
+
+
+def test_shapes_in_messages_are_python_tuples():
+    chain = robots.three_r()
+    with pytest.raises(ValueError, match=r"\(shape \(4,\)\)"):
+        chain.fk(np.zeros(4))
+
+
+def test_theta_forms_agree():
+    """Lists, tuples, ints, float32 and read-only arrays give the float64 answer."""
+    chain = robots.rrprrr()
+    th = np.array([1, -2, 0, 3, 1, -1])
+    ro = th.astype(float)
+    ro.setflags(write=False)
+    want_T, want_J = chain.fk(th.astype(float)), chain.jacobian(th.astype(float))
+    for form in (list(th), tuple(th), th, th.astype(np.float32), ro):
+        np.testing.assert_array_equal(chain.fk(form), want_T)
+        np.testing.assert_array_equal(chain.jacobian(form), want_J)
+        np.testing.assert_array_equal(lk.fk_space(chain.S_list, chain.M, form), want_T)
+    assert not ro.flags.writeable and np.array_equal(ro, th)  # the input is never written
+
+
+def test_revolute_joints_are_periodic_at_huge_angles():
+    """theta + 2 pi k is the same pose (k ~ 1.6e5: theta ~ 1e6 rad), within the rounding
+    of the angle itself (~1e6 * 2^-52 ~ 1e-10)."""
+    chain = robots.six_r()
+    th = np.array([0.3, -1.2, np.pi, 2.0, -np.pi, 0.7])
+    k = np.array([159155, -159155, 3, 0, 159154, 7])
+    big = th + 2 * np.pi * k
+    assert np.abs(big).max() > 9e5
+    np.testing.assert_allclose(chain.fk(big), chain.fk(th), atol=1e-9)
+    np.testing.assert_allclose(chain.jacobian(big), chain.jacobian(th), atol=1e-9)
+    np.testing.assert_allclose(chain.fk(big[None])[0], chain.fk(th), atol=1e-9)   # batch kernel
+    # Exactly pi against modern_robotics.
+    np.testing.assert_allclose(chain.fk(th), mr.FKinSpace(chain.M, chain.S_list, th), atol=1e-12)
+
+
+def test_prismatic_only_chain():
+    """Two slides: the pose is a pure translation and J_s = the slide directions."""
+    S = np.array([[0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 0.6, 0.8]], dtype=float).T
+    M = lk.make_transform(lk.rot_z(0.4), [1.0, 2.0, 3.0])
+    chain = Chain(S, M)
+    th = np.array([[0.5, -2.0], [0.0, 0.0], [1.5, 1.0]])
+    T = chain.fk(th)
+    np.testing.assert_array_equal(T[:, :3, :3], np.broadcast_to(M[:3, :3], (3, 3, 3)))
+    np.testing.assert_allclose(T[:, :3, 3], M[:3, 3] + th @ S[3:].T, atol=1e-15)
+    np.testing.assert_array_equal(chain.jacobian(th), np.broadcast_to(S, (3, 6, 2)))
+    assert chain.joint_types == ("prismatic", "prismatic")
+
+
+def test_nearly_unit_axes_are_normalised_exactly():
+    # An axis typed to six digits passes the 1e-6 check and is scaled to unit length, so
+    # six of them in a row still give an orthonormal pose to machine precision.
+    w = np.array([0.0, 0.707107, 0.707107])
+    assert abs(np.linalg.norm(w) - 1) > 1e-7
+    S = np.column_stack([np.concatenate([w, np.cross([0.1 * k, 0.0, 0.2], w)]) for k in range(6)])
+    S_unit = lk.screw_list(S)
+    assert np.allclose(np.linalg.norm(S_unit[:3], axis=0), 1.0, atol=1e-15, rtol=0)
+    # the axis line q = w x v is unchanged by the scaling
+    q_in = np.cross(S[:3].T, S[3:].T) / np.linalg.norm(S[:3], axis=0)[:, None] ** 2
+    q_out = np.cross(S_unit[:3].T, S_unit[3:].T)
+    assert np.allclose(q_in, q_out, atol=1e-15)
+    R = lk.fk_space(S, np.eye(4), np.full(6, 1.3))[:3, :3]
+    assert np.abs(R.T @ R - np.eye(3)).max() < 1e-14
