@@ -386,6 +386,10 @@ class Chain:
             raise TypeError("joint_names must all be strings")
         if len(names) != n:
             raise ValueError(f"joint_names has {len(names)} names but S_list has {n} screws")
+        repeated = sorted({nm for nm in names if names.count(nm) > 1})
+        if repeated:
+            raise ValueError(f"joint_names must be distinct (they name the joints in tables and "
+                             f"MuJoCo models); repeated: {repeated}")
         for attr in ("name", "ee_name"):
             if not isinstance(getattr(self, attr), str):
                 raise TypeError(f"{attr} must be a string, got {type(getattr(self, attr)).__name__}")

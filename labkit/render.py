@@ -518,6 +518,11 @@ def _check_frames(frames, name: str = "frames") -> np.ndarray:
             raise TypeError(f"{name} must be uint8 (0-255) or float (0-1), got dtype {arr.dtype}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} contains NaN or infinity")
+        lo, hi = float(arr.min()), float(arr.max())
+        if lo < 0 or hi > 1:
+            # Encoders clip silently: 0-255 values stored as floats would come out white.
+            raise ValueError(f"{name} are float images with values in [{lo:g}, {hi:g}]; float frames "
+                             "must lie in [0, 1] (for 0-255 values use frames.astype(np.uint8))")
     return arr
 
 

@@ -320,6 +320,8 @@ def test_joint_names_and_limits_validation():
     S, M = _S3()
     with pytest.raises(ValueError, match="joint_names has 2 names but S_list has 3 screws"):
         Chain(S, M, joint_names=("a", "b"))
+    with pytest.raises(ValueError, match=r"joint_names must be distinct.*\['a'\]"):
+        Chain(S, M, joint_names=("a", "b", "a"))
     with pytest.raises(ValueError, match=r"limits must be an \(3, 2\) array.*got shape \(2, 2\)"):
         Chain(S, M, limits=[[-1, 1], [-1, 1]])
     with pytest.raises(ValueError, match=r"limits must be .*lower <= upper"):

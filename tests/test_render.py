@@ -207,6 +207,10 @@ def test_argument_errors(so101, student):
         render.save_video(np.zeros((8, 8, 3), np.uint8), "clip.mp4")
     with pytest.raises(ValueError, match="fps"):
         render.save_video(np.zeros((2, 8, 8, 3), np.uint8), "clip.mp4", fps=0)
+    with pytest.raises(ValueError, match=r"values in \[0, 255\].*must lie in \[0, 1\]"):
+        render.save_video(np.linspace(0.0, 255.0, 2 * 8 * 8 * 3).reshape(2, 8, 8, 3), "clip.mp4")
+    with pytest.raises(ValueError, match="NaN"):
+        render.save_video(np.full((2, 8, 8, 3), np.nan), "clip.mp4")
 
 
 def test_grading_mode_returns_placeholders_without_gl(so101, monkeypatch):
