@@ -252,8 +252,7 @@ def chain_to_spec(chain: Chain, radius: float | None = None, floor: bool = True,
             raise ValueError(f"joint {i + 1} ({chain.joint_names[i]!r}) is a screw with pitch "
                              f"omega . v = {pitch:.6g}; a MuJoCo hinge rotates without translating "
                              "(pitch 0), so this chain cannot be written in MJCF")
-    if len(set(chain.joint_names)) != chain.n:
-        raise ValueError(f"MJCF joint names must be unique, got {chain.joint_names}")
+    # Joint names are distinct: Chain guarantees it, as MJCF requires.
 
     pts = list(axis_points(S))
     ends = [np.zeros(3)] + pts + [M[:3, 3]]

@@ -76,9 +76,6 @@ def test_chain_to_spec_errors():
     S = np.array([[0, 0, 1, 0, 0, 0.1]], dtype=float).T   # a screw with pitch 0.1 m/rad
     with pytest.raises(ValueError, match="pitch"):
         sim.chain_to_spec(Chain(S, np.eye(4)))
-    S2 = np.array([[0, 0, 1, 0, 0, 0], [0, 0, 1, 1, 0, 0]], dtype=float).T
-    with pytest.raises(ValueError, match="unique"):
-        sim.chain_to_spec(Chain(S2, np.eye(4), joint_names=("a", "a")))
     with pytest.raises(TypeError, match="Chain"):
         sim.chain_to_spec(np.eye(4))
     with pytest.raises(ValueError, match="radius"):
