@@ -126,9 +126,10 @@ def rodrigues(omega_hat_skew, theta) -> np.ndarray:
     """
     W = _skew_matrix(omega_hat_skew, "omega_hat_skew")
     w = _vee(W)
-    off = np.abs(_norm(w) - 1)
+    n = _norm(w)
+    off = np.abs(n - 1)
     if np.any(off > _checks.ROTATION_TOL):
-        worst = float(_norm(w).reshape(-1)[np.argmax(off)])
+        worst = float(n.reshape(-1)[np.argmax(off)])
         raise ValueError(f"omega_hat_skew must be the skew matrix of a unit axis; its axis has norm "
                          f"{worst:.6g}. For non-unit exponential coordinates use exp_so3.")
     th = _checks.as_float_array(theta, "theta")
