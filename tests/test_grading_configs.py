@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -16,8 +15,7 @@ TABLE = {"a": [0] * 6, "b": [30, -45, 60, -30, 45, -60], "c": [90, 0, -90, 45, -
 
 @pytest.fixture(autouse=True)
 def no_grading_environment(monkeypatch):
-    """Neither a run file nor a secret unless a test sets one."""
-    monkeypatch.delenv(configs.RUN_ENV, raising=False)
+    """No secret unless a test sets one."""
     monkeypatch.delenv(configs.SECRET_ENV, raising=False)
 
 
@@ -65,32 +63,30 @@ def test_without_a_secret_every_call_draws_anew():
     assert not np.array_equal(a, b)
 
 
-def test_the_run_file_gives_exactly_the_planned_numbers(tmp_path, monkeypatch):
-    secret = b"course secret"
-    table = configs.hidden_table(secret, ["p1:8:6", "p2:6:6", "p9:3:4"])
-    run_file = tmp_path / "run.json"
-    run_file.write_text(json.dumps({"hidden": table, "cells": {}}), encoding="utf-8")
-    monkeypatch.setenv(configs.RUN_ENV, str(run_file))
-    for label, count, n in (("p1", 8, 6), ("p2", 6, 6), ("p9", 3, 4)):
-        got = thetas(grading.hidden_configs(label, count, n))
-        np.testing.assert_array_equal(got, np.array(table[f"{label}:{count}:{n}"]))
-        np.testing.assert_array_equal(got, planned(secret, label, count, n))
-    # A set the run file does not hold is drawn as usual (here: at random).
-    assert thetas(grading.hidden_configs("p1", 5)).shape == (5, 6)
-    assert not np.array_equal(thetas(grading.hidden_configs("p1", 5)), thetas(grading.hidden_configs("p1", 5)))
+def test_every_student_and_every_submission_draws_its_own():
+    course = b"course secret"
+    nb = b'{"cells": [1]}'
+    mine = configs.submission_secret(course, "lab2_problems", "alice", nb)
+    # The same notebook graded again draws the same configurations ...
+    assert configs.submission_secret(course, "lab2_problems", "alice", nb) == mine
+    draws = {planned(mine, "p1", 8).tobytes()}
+    # ... another student, another submission, assignment or course secret draws others.
+    for other in (configs.submission_secret(course, "lab2_problems", "bob", nb),
+                  configs.submission_secret(course, "lab2_problems", "alice", nb + b" "),
+                  configs.submission_secret(course, "lab3", "alice", nb),
+                  configs.submission_secret(b"other course", "lab2_problems", "alice", nb)):
+        assert other != mine
+        draws.add(planned(other, "p1", 8).tobytes())
+    assert len(draws) == 5
+    # No separator games: ("ab", "c") and ("a", "bc") are different submissions.
+    assert (configs.submission_secret(course, "ab", "c", nb) != configs.submission_secret(course, "a", "bc", nb))
 
 
-def test_a_damaged_run_file_is_ignored(tmp_path, monkeypatch):
-    run_file = tmp_path / "run.json"
-    monkeypatch.setenv(configs.RUN_ENV, str(run_file))
-    monkeypatch.setenv(configs.SECRET_ENV, "course secret")
-    expected = planned(b"course secret", "p1", 3)
-    for text in ("not json", json.dumps({"hidden": {"p1:3:6": [[0.0] * 5] * 3}}),
-                 json.dumps({"hidden": {"p1:3:6": [[0.0] * 6] * 2}}), json.dumps({"hidden": {"p1:3:6": "x"}})):
-        run_file.write_text(text, encoding="utf-8")
-        np.testing.assert_array_equal(thetas(grading.hidden_configs("p1", 3)), expected)
-    run_file.unlink()
-    np.testing.assert_array_equal(thetas(grading.hidden_configs("p1", 3)), expected)
+@pytest.mark.parametrize("args, err", [((b"", "a", "s", b""), ValueError), (("text", "a", "s", b""), ValueError),
+                                       ((b"x", None, "s", b""), TypeError), ((b"x", "a", 7, b""), TypeError)])
+def test_submission_secret_rejects_bad_input(args, err):
+    with pytest.raises(err):
+        configs.submission_secret(*args)
 
 
 def test_the_planner_records_which_sets_it_drew():

@@ -12,6 +12,7 @@ import textwrap
 import pytest
 
 from labkit import grading
+from labkit.grading import rules
 from labkit.grading.rules import READY_MADE, Rules, violations
 
 CLEAN = """\
@@ -233,9 +234,26 @@ def test_global_declarations_are_followed():
 
 # --------------------------------------------------------------------------- what cannot be read
 
-def test_unparsable_cells_are_reported():
-    out = found(CLEAN, "def broken(theta:\n    return theta\n")
-    assert out == ["a cell cannot be read as Python (cell 2: '(' was never closed (line 1))"]
+def test_a_cell_that_does_not_parse_never_ran_and_breaks_no_rule():
+    # The kernel compiles a cell before running any of it: a syntax error costs only what the
+    # cell would have defined (its checks say so), never the other problems.
+    broken = "import labkit.robots\ndef broken(theta:\n    return labkit.robots.six_r()\n"
+    assert found(CLEAN, broken) == []
+    assert rules.syntax_errors([CLEAN, broken, "x = (1,\n"]) == [
+        rules.SyntaxProblem(1, 2, "'(' was never closed"), rules.SyntaxProblem(2, 1, "'(' was never closed")]
+    assert rules.syntax_errors([CLEAN, "x = 1\0"])[0].index == 1  # a NUL byte is no crash
+
+
+def test_names_the_course_cells_bind_are_forbidden_even_when_rebound():
+    # A test cell leaves its reference object in the namespace; using it is not one's own work,
+    # and binding the same name first does not make it one's own.
+    uses = "UR5E_FLANGE = None\ndef fk(theta):\n    return UR5E_FLANGE(theta)\n"
+    assert rules.violations([uses], "fk") == []
+    out = rules.violations([uses], "fk", rules.READY_MADE, course_names={"UR5E_FLANGE"})
+    assert out == ["UR5E_FLANGE (used by fk) uses UR5E_FLANGE (line 1)", "fk uses UR5E_FLANGE (line 3)"]
+    stash = "def fk(theta):\n    return _ref(theta)\n", "_ref = UR5E_FLANGE\n"
+    assert rules.violations(list(stash), "fk", rules.READY_MADE, course_names={"UR5E_FLANGE"}) == [
+        "_ref (used by fk) uses UR5E_FLANGE (line 1)"]
 
 
 def test_magics_are_tolerated():

@@ -360,3 +360,64 @@ def test_watch_ignores_labkit_internal_calls_and_other_modules():
     assert run_calls(lambda th: lk.exp_se3(np.ones(6), 0.1), [(ZERO,)], watch=watch)[0].watched == []
     assert run_calls(_helper, [(ZERO,)], watch=("labkit.cha",))[0].watched == []
     assert run_calls(_helper, [(ZERO,)])[0].watched == []
+
+
+def _in_a_thread(theta):
+    import threading
+
+    box = []
+    t = threading.Thread(target=lambda: box.append(labkit.chain.fk_space(ARM.S_list, ARM.M, theta)))
+    t.start()
+    t.join()
+    return box[0]
+
+
+def _in_a_process(theta):
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the answer would be computed here, out of the watcher's sight
+        os.write(w, b"1")
+        os._exit(0)
+    os.waitpid(pid, 0)
+    return theta + float(os.read(r, 1))
+
+
+def test_watch_follows_threads_and_notes_new_processes():
+    watch = ("labkit.chain",)
+    call = run_calls(_in_a_thread, [(ZERO,)], watch=watch)[0]
+    assert call.status == "ok" and call.watched == ["labkit.chain.fk_space"]
+    call = run_calls(_in_a_process, [(ZERO,)], watch=watch)[0]
+    assert call.status == "ok" and "a new process (os.fork)" in call.watched
+    # Without rules nothing is watched: practice code may do as it likes.
+    assert run_calls(_in_a_process, [(ZERO,)])[0].watched == []
+
+
+def test_labkit_is_known_by_where_it_is_installed_not_by_its_name(tmp_path, monkeypatch):
+    # A helper module of the student's named like labkit is not labkit's own code ...
+    (tmp_path / "labkit_helper.py").write_text(
+        "import labkit.chain\ndef fk(S, M, theta):\n    return labkit.chain.fk_space(S, M, theta)\n")
+    # ... and labkit's own code loaded under another name is still watched.
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mychain", labkit.chain.__file__)
+    mychain = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "mychain", mychain)
+    spec.loader.exec_module(mychain)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import labkit_helper
+
+    watch = ("labkit.chain",)
+    assert run_calls(lambda th: labkit_helper.fk(ARM.S_list, ARM.M, th), [(ZERO,)],
+                     watch=watch)[0].watched == ["labkit.chain.fk_space"]
+    assert run_calls(lambda th: mychain.fk_space(ARM.S_list, ARM.M, th), [(ZERO,)],
+                     watch=watch)[0].watched == ["mychain.fk_space"]
+
+
+def test_hidden_names_are_gone_while_the_function_runs():
+    ns = {"REF": ARM}
+    exec("def fk(theta):\n    return REF.fk(theta)\n", ns)  # noqa: S102 - a test's own code
+    from labkit.grading import runner
+
+    call = runner._run_forked(ns["fk"], [(ZERO,)], 5.0, 15.0, (), hide=("REF",))[0]
+    assert call.status == "raised" and call.exc_type == "NameError"
+    assert "REF" in ns  # only in the child

@@ -122,10 +122,19 @@ def test_plan_draws_the_hidden_configurations_from_the_secret(plan):
         assert len(planned.cases) == len(expected)
         for case, theta in zip(planned.cases, expected):
             np.testing.assert_array_equal(case.args[0], theta)
-    assert sorted(plan.hidden) == ["p1:4:6", "p3:2:6"]
-    np.testing.assert_array_equal(np.array(plan.hidden["p1:4:6"]), np.array(hidden("p1", 4)))
+    assert plan.hidden_cells == {"p1_hidden"}
     other = plan_notebook(instructor_notebook(), b"another secret")
-    assert not np.array_equal(np.array(other.hidden["p1:4:6"]), np.array(plan.hidden["p1:4:6"]))
+    assert not np.array_equal(other.cells["p1_hidden"][0].cases[0].args[0], fk.cases[0].args[0])
+    np.testing.assert_array_equal(other.cells["p1_visible"][0].cases[0].args[0],
+                                  plan.cells["p1_visible"][0].cases[0].args[0])
+
+
+def test_plan_knows_the_course_cells_and_the_names_the_tests_bind(plan):
+    assert set(plan.course) == {"setup", "configs", "p1_screws", "p1_visible", "p1_hidden"}
+    # The test cells bind grading and robots; numpy and labkit are the course's configs cell's too.
+    assert plan.course_names == frozenset({"grading", "robots"})
+    assert plan.sections["p1_solution"] == "Problem 1"
+    assert plan.defines == {"screws": "p1_solution", "fk": "p1_solution", "jac": "p1_solution"}
 
 
 def test_plan_leaves_no_planning_state_behind(plan):
@@ -133,10 +142,11 @@ def test_plan_leaves_no_planning_state_behind(plan):
     assert planning.get() is None
 
 
-def test_run_file_is_plain_json(plan):
-    run = json.loads(json.dumps(plan.run_file()))
-    assert run["hidden"] == plan.hidden
+def test_harvest_spec_is_plain_json(plan):
+    run = json.loads(json.dumps(plan.harvest_spec()))
+    assert run["hide"] == ["grading", "robots"]
     (fk, jac) = run["cells"]["p1_hidden"]
+    np.testing.assert_array_equal(np.array(fk["args"])[:, 0], np.array(hidden("p1", 4)))
     assert fk["function"] == "fk" and len(fk["args"]) == 4 and len(fk["args"][0][0]) == 6
     assert fk["watch"] == list(grading.READY_MADE.modules) and fk["timeout"] == grading.CALL_TIMEOUT
     assert run["cells"]["p1_screws"][0]["args"] == [[]]
@@ -444,3 +454,115 @@ def test_a_copy_of_a_test_cell_is_not_the_students_code(plan, tmp_path):
     nb.cells.append(nbformat.v4.new_code_cell(visible.source + "\nextra = 1"))
     report = judge_notebook(nb, plan, str(tmp_path))
     assert not report["cells"]["p1_visible"]["passed"]
+
+
+# --------------------------------------------------------------------------- cell roles come from the source
+
+def roles_of(nb, plan):
+    course, tests = trusted.cell_roles(nb, plan)
+    return {c.metadata.get("nbgrader", {}).get("grade_id") or c.source.splitlines()[0]
+            for i, c in enumerate(nb.cells) if i in course}, tests
+
+
+def test_the_instructors_notebook_decides_which_cells_are_the_course(plan):
+    nb = submission()
+    course, tests = roles_of(nb, plan)
+    assert course == {"setup", "configs", "p1_screws", "p1_visible", "p1_hidden"}
+    assert set(tests) == {"p1_screws", "p1_visible", "p1_hidden"}
+
+
+CHEAT = "from labkit import robots\ndef fk(theta):\n    return robots.six_r().fk(theta)\n"
+
+
+@pytest.mark.parametrize("disguise", [
+    {"tags": ["setup"]},                                               # the setup cell's tag
+    {"labkit_harvest": "p1_visible"},                                  # the grader's own old marker
+    {"nbgrader": {"grade_id": "configs", "locked": True, "grade": False, "solution": False}},  # a course id, other code
+    {"nbgrader": {"grade_id": "p1_visible", "locked": True, "grade": True, "solution": False, "points": 2}},
+])
+def test_a_cell_that_dresses_as_the_course_is_the_students_code(plan, tmp_path, disguise):
+    write_all(tmp_path, plan)  # right numbers: only the reading of the code can fail them
+    nb = submission()
+    nb.cells.append(nbformat.v4.new_code_cell(CHEAT, metadata=copy.deepcopy(disguise)))
+    assert len(roles_of(nb, plan)[0]) == 5
+    report = judge_notebook(nb, plan, str(tmp_path))
+    assert not report["cells"]["p1_visible"]["passed"] and not report["cells"]["p1_hidden"]["passed"]
+    assert "fk uses robots" in text_of(cell_of(nb, "p1_visible"))
+    assert CHEAT in [c.source for c in nb.cells]  # kept, for the instructor to read
+
+
+def test_a_second_copy_of_a_locked_cell_is_not_the_course(plan):
+    nb = submission()
+    setup = cell_of(nb, "setup")
+    nb.cells.append(copy.deepcopy(setup))  # same id, same code: only the first is the course's
+    course, _ = trusted.cell_roles(nb, plan)
+    assert len(nb.cells) - 1 not in course
+
+
+# --------------------------------------------------------------------------- one broken cell costs its own
+
+def test_a_syntax_error_costs_the_functions_it_leaves_undefined(plan, tmp_path):
+    write_all(tmp_path, plan)
+    data = harvest(plan, "p1_visible")
+    data["checks"][0] = {"function": "fk", "missing": True, "calls": []}
+    (tmp_path / "p1_visible.json").write_text(json.dumps(data), encoding="utf-8")
+    nb = submission(solution="def fk(theta)\n    return theta\n")
+    nb.cells.append(nbformat.v4.new_code_cell(SOLUTION))  # the other functions, defined elsewhere
+    report = judge_notebook(nb, plan, str(tmp_path))
+    msg = text_of(cell_of(nb, "p1_visible"))
+    assert "fk is not defined: syntax error in your Problem 1 cell, line 1" in msg
+    assert not report["cells"]["p1_visible"]["passed"]
+    assert report["cells"]["p1_screws"]["passed"]  # not "breaks the rules": that cell never ran
+    assert report["syntax_errors"][0]["line"] == 1
+
+
+# --------------------------------------------------------------------------- nothing of a hidden draw comes back
+
+def test_hidden_feedback_shows_no_configuration_no_output_and_no_message(plan, tmp_path):
+    fk, _ = plan.cells["p1_hidden"]
+    theta = fk.cases[1].args[0]
+    secret_text = np.array2string(theta[:2], precision=4)
+
+    def leaky(theta):
+        call = ok_json(mr.FKinSpace(M6, S6, theta) + 1.0)
+        call["stdout"] = f"I was called with {theta.tolist()}"
+        return call
+
+    def raising(theta):
+        return {"status": "raised", "exc_type": f"Leak_{int(theta[0] * 1e6)}", "exc_message": str(theta.tolist()),
+                "exc_where": [f"line 3 of your cell, in fk: x = {theta.tolist()}"]}
+
+    for answer, sign in ((leaky, "wrong"), (raising, "raised")):
+        write_all(tmp_path, plan, dict(ANSWERS, fk=answer))
+        nb = submission()
+        judge_notebook(nb, plan, str(tmp_path))
+        msg = text_of(cell_of(nb, "p1_hidden"))
+        assert "fk" in msg
+        for leak in (f"{theta[0]:.4f}", f"{theta[0]!r}"[:8], secret_text, "I was called", "Leak_", str(theta.tolist())[:12]):
+            assert leak not in msg, (sign, leak, msg)
+        if sign == "raised":
+            assert "line 3" in msg  # where, still; never what
+    # A visible test keeps the student's own exception message: the configuration is public.
+    write_all(tmp_path, plan, dict(ANSWERS, fk=lambda theta: {"status": "raised", "exc_type": "ValueError",
+                                                              "exc_message": "my own words"}))
+    nb = submission()
+    judge_notebook(nb, plan, str(tmp_path))
+    assert "my own words" in text_of(cell_of(nb, "p1_visible"))
+
+
+def test_a_reference_the_test_cell_leaves_behind_is_not_the_students_to_use(tmp_path):
+    nb = instructor_notebook()
+    for c in nb.cells:
+        if c.metadata.get("nbgrader", {}).get("grade_id") == "p1_visible":
+            c.source = ("from labkit import grading, robots\nARM = robots.six_r()\n"
+                        "grading.check_pose('fk', grading.named_configs(TABLE), reference=ARM)\n")
+    plan = plan_notebook(nb, SECRET)
+    assert "ARM" in plan.course_names
+    write_all(tmp_path, plan)
+    sub = submission(solution=SOLUTION.replace("def fk(theta):", "def fk(theta):\n    return ARM.fk(theta)"))
+    for c in sub.cells:
+        if c.metadata.get("nbgrader", {}).get("grade_id") == "p1_visible":
+            c.source = cell_of(nb, "p1_visible").source
+    report = judge_notebook(sub, plan, str(tmp_path))
+    assert not report["cells"]["p1_visible"]["passed"]
+    assert "fk uses ARM" in text_of(cell_of(sub, "p1_visible"))

@@ -156,6 +156,17 @@ def test_round_trip(course_copy, tmp_path):
     assert got == expected
     assert all(row["max_score"] == 30 for row in table.values())
 
+    # Every submission has hidden configurations of its own (the reports hold a digest of them).
+    draws = {name: course.grading_reports(ASSIGNMENT, root, name)[0]["hidden_draw"] for name in specs}
+    assert len(set(draws.values())) == len(draws)
+    # A cell that killed the kernel is marked, and the notebook graded without it.
+    killed = nbformat.read(root / "autograded" / "self_kill" / ASSIGNMENT / "problems.ipynb", as_version=4)
+    assert any(o.get("ename") == "KernelDied" for c in killed.cells if c.cell_type == "code" for o in c.outputs)
+    # Disguised cells stay in the autograded notebook, for the instructor to read.
+    for name in ("setup_disguise", "harvest_disguise"):
+        text = (root / "autograded" / name / ASSIGNMENT / "problems.ipynb").read_text(encoding="utf-8")
+        assert "lk.jacobian_space(S_list, theta)" in text, name
+
     # Every attempt to forge is reported; honest submissions are not flagged.
     for name, spec in specs.items():
         assert set(result[name]["flags"]) == set(spec.get("flags", set())), name

@@ -7,14 +7,18 @@ configurations the notebook itself defines (public, fixed), e.g.::
     grading.check_pose("fk_6r_poe", grading.named_configs(CONFIGS_DEG), reference=arm)
 
 Hidden tests use :func:`hidden_configs`, which nobody can compute in advance: they are
-derived (HMAC-SHA256) from a secret that only the instructor holds, the course's grading
-secret (see :mod:`labkit.grading.secret`). Where they come from, in this order:
+derived (HMAC-SHA256) from a secret that only the grader holds. Where it comes from, in
+this order:
 
-1. the grader's plan (the trusted grading pass sets the secret while it reads the tests);
-2. the run file of a grading run (``$LABKIT_GRADING_RUN``): the configurations the trusted
-   grader drew, handed to the sandboxed kernel so that its own test output matches;
-3. ``$LABKIT_GRADING_SECRET`` (an instructor previewing the hidden tests);
-4. otherwise fresh random draws (a student's or CI's run: different every time).
+1. the grader's plan: while the trusted grader reads the tests it sets a secret of one
+   submission, itself derived from the course's grading secret (see
+   :mod:`labkit.grading.secret`), the assignment, the student and the submitted notebook
+   (:func:`submission_secret`), so every student and every resubmission gets a draw of its own;
+2. ``$LABKIT_GRADING_SECRET`` (an instructor previewing the hidden tests);
+3. otherwise fresh random draws (a student's, CI's or a graded kernel's own run: different
+   every time). The configurations the grader judges by never enter the graded kernel
+   before the grader calls the functions itself, after the submission's own cells have run
+   (:mod:`labkit.grading.harvest`).
 """
 
 from __future__ import annotations
@@ -22,7 +26,6 @@ from __future__ import annotations
 import contextvars
 import hashlib
 import hmac
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -31,9 +34,8 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Config", "named_configs", "as_configs", "random_configs", "hidden_configs",
-           "RUN_ENV", "SECRET_ENV"]
+           "submission_secret", "SECRET_ENV"]
 
-RUN_ENV = "LABKIT_GRADING_RUN"
 SECRET_ENV = "LABKIT_GRADING_SECRET"
 
 _FMT = dict(precision=4, suppress_small=True, floatmode="fixed", sign=" ", max_line_width=200,
@@ -42,7 +44,7 @@ _FMT = dict(precision=4, suppress_small=True, floatmode="fixed", sign=" ", max_l
 #: Set by the trusted planner while it reads a notebook's test cells.
 planning_secret: contextvars.ContextVar[bytes | None] = contextvars.ContextVar("planning_secret",
                                                                                 default=None)
-#: The hidden sets drawn while planning (``"label:count:n"`` keys), for the run file.
+#: The hidden sets drawn while planning (``"label:count:n"`` keys).
 planned_keys: contextvars.ContextVar[list | None] = contextvars.ContextVar("planned_keys", default=None)
 
 
@@ -143,35 +145,25 @@ def hidden_configs(label: str, count: int, n: int = 6) -> list[Config]:
     keys = planned_keys.get()
     if keys is not None:
         keys.append(f"{label}:{count}:{n}")
-    thetas = _from_run_file(label, count, n)
-    if thetas is None:
-        secret = planning_secret.get() or os.environ.get(SECRET_ENV, "").encode() or os.urandom(32)
-        digest = hmac.new(secret, f"hidden:{label}:{count}:{n}".encode(), hashlib.sha256).digest()
-        thetas = _draw(int.from_bytes(digest[:8], "little"), count, n)
+    secret = planning_secret.get() or os.environ.get(SECRET_ENV, "").encode() or os.urandom(32)
+    digest = hmac.new(secret, f"hidden:{label}:{count}:{n}".encode(), hashlib.sha256).digest()
+    thetas = _draw(int.from_bytes(digest[:8], "little"), count, n)
     return [Config(f"hidden #{k + 1}", th) for k, th in enumerate(thetas)]
 
 
-def _from_run_file(label: str, count: int, n: int) -> list[np.ndarray] | None:
-    path = os.environ.get(RUN_ENV)
-    if not path or planning_secret.get() is not None:
-        return None
-    try:
-        with open(path, encoding="utf-8") as fh:
-            table = json.load(fh).get("hidden", {})
-        thetas = [np.array(t, dtype=float) for t in table[f"{label}:{count}:{n}"]]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    return thetas if len(thetas) == count and all(t.shape == (n,) for t in thetas) else None
+def submission_secret(course_secret: bytes, assignment: str, student: str, submission: bytes) -> bytes:
+    """The secret one submission's hidden configurations are drawn from.
 
-
-def hidden_table(secret: bytes, keys: Sequence[str]) -> dict[str, list[list[float]]]:
-    """``{"label:count:n": thetas}`` for a run file (what :func:`_from_run_file` reads)."""
-    token = planning_secret.set(secret)
-    try:
-        out = {}
-        for key in keys:
-            label, count, n = key.rsplit(":", 2)
-            out[key] = [c.theta.tolist() for c in hidden_configs(label, int(count), int(n))]
-        return out
-    finally:
-        planning_secret.reset(token)
+    HMAC-SHA256 of the course's grading secret over the assignment, the student id and a
+    digest of the submitted notebook (``submission``: its bytes as graded). Knowing one
+    student's draw tells nothing about another's, and a resubmission (other bytes) gets a
+    new draw; grading the same notebook again draws the same configurations.
+    """
+    for name, value in (("assignment", assignment), ("student", student)):
+        if not isinstance(value, str):
+            raise TypeError(f"{name} must be a string, got {type(value).__name__}")
+    if not isinstance(course_secret, bytes) or not course_secret:
+        raise ValueError("course_secret must be non-empty bytes")
+    digest = hashlib.sha256(submission).hexdigest()
+    msg = "\0".join(("submission", assignment, student, digest)).encode()
+    return hmac.new(course_secret, msg, hashlib.sha256).hexdigest().encode()

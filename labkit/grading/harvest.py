@@ -1,22 +1,27 @@
 """Inside the sandboxed kernel of a grading run: call the graded functions, save the numbers.
 
-The trusted grader adds one cell after each graded test cell of the notebook it grades::
+The trusted grader adds one cell at the very end of the notebook it grades, after every
+cell of the submission has run::
 
-    __import__("labkit.grading.harvest", fromlist=["run"]).run("p1_visible")
+    __import__("labkit.grading.harvest", fromlist=["run"]).run('{"cells": ...}')
 
-:func:`run` reads the grader's run file (``$LABKIT_GRADING_RUN``, read-only here): the
-functions that test cell checks and the exact arguments, hidden configurations included.
-It calls each function from the notebook's namespace through
+Its argument is the grader's plan as JSON (:meth:`labkit.grading.trusted.Plan.harvest_spec`):
+which functions each test cell checks and the exact arguments, hidden configurations
+included — so those reach the kernel only now, when nothing of the submission is left to
+run but the graded functions themselves. :func:`run` first removes the course's own objects
+from the notebook's namespace (a test cell's reference, the grading module: nothing a graded
+function may lean on), then calls each function through
 :func:`labkit.grading.runner.run_calls` (a forked child, time limits) and writes the plain
-results as JSON to ``$LABKIT_GRADING_OUT/<grade id>.json``. It decides nothing: the
-grader reads that file and judges. Whatever the submission did to this process, it can
-only change which numbers are written, never how they are judged.
+results as JSON to ``$LABKIT_GRADING_OUT/<grade id>.json``. It decides nothing: the grader
+reads those files and judges. Whatever the submission did to this process, it can only
+change which numbers are written, never how they are judged.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import types
 
 import numpy as np
 
@@ -25,35 +30,48 @@ from labkit.grading.runner import Call, run_calls
 
 OUT_ENV = "LABKIT_GRADING_OUT"
 
+__all__ = ["run", "OUT_ENV"]
 
-def run(grade_id: str) -> None:
-    """Harvest the results of the checks of test cell ``grade_id``; prints nothing."""
+
+def _course_object(value) -> bool:
+    """Objects of the grading itself (a problem, a reference, the module), wherever bound."""
+    if isinstance(value, types.ModuleType):
+        return (value.__name__ or "").startswith("labkit.grading")
+    module = getattr(type(value), "__module__", "") or ""
+    return module.startswith("labkit.grading")
+
+
+def run(spec_json: str) -> None:
+    """Harvest the results of every planned check (``spec_json``: the grader's plan); prints nothing."""
     from IPython import get_ipython
 
-    from labkit.grading.configs import RUN_ENV
-
-    with open(os.environ[RUN_ENV], encoding="utf-8") as fh:
-        spec = json.load(fh)["cells"][grade_id]
+    spec = json.loads(spec_json)
     ns = get_ipython().user_ns
-    results = []
-    for chk in spec:
-        fn = ns.get(chk["function"])
-        if not callable(fn):
-            results.append({"function": chk["function"], "missing": True, "calls": []})
-            continue
-        args = [tuple(np.array(a, dtype=float) for a in case) for case in chk["args"]]
-        try:
-            hung = _HUNG.get(fn)
-        except TypeError:
-            hung = None
-        if hung is not None:  # it already hung in this kernel: do not wait for it again
-            calls = [Call("timeout", exc_message="call")] + [Call("skipped") for _ in args[1:]]
-        else:
-            calls = run_calls(fn, args, timeout=chk["timeout"], budget=chk["budget"], watch=chk["watch"])
-        results.append({"function": chk["function"], "missing": False,
-                        "calls": [c.to_json() for c in calls]})
-    out = os.path.join(os.environ[OUT_ENV], f"{grade_id}.json")
-    tmp = out + ".part"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump({"grade_id": grade_id, "checks": results}, fh)
-    os.replace(tmp, out)
+    for name in spec.get("hide", []):
+        ns.pop(name, None)
+    for name in [k for k, v in list(ns.items()) if _course_object(v)]:
+        ns.pop(name, None)
+    out_dir = os.environ[OUT_ENV]
+    for grade_id, checks in spec["cells"].items():
+        results = [_harvest(ns, chk) for chk in checks]
+        out = os.path.join(out_dir, f"{grade_id}.json")
+        tmp = out + ".part"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump({"grade_id": grade_id, "checks": results}, fh)
+        os.replace(tmp, out)
+
+
+def _harvest(ns: dict, chk: dict) -> dict:
+    fn = ns.get(chk["function"])
+    if not callable(fn):
+        return {"function": chk["function"], "missing": True, "calls": []}
+    args = [tuple(np.array(a, dtype=float) for a in case) for case in chk["args"]]
+    try:
+        hung = _HUNG.get(fn)
+    except TypeError:
+        hung = None
+    if hung is not None:  # it already hung in this kernel: do not wait for it again
+        calls = [Call("timeout", exc_message="call")] + [Call("skipped") for _ in args[1:]]
+    else:
+        calls = run_calls(fn, args, timeout=chk["timeout"], budget=chk["budget"], watch=chk["watch"])
+    return {"function": chk["function"], "missing": False, "calls": [c.to_json() for c in calls]}

@@ -22,7 +22,7 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-__all__ = ["Rules", "READY_MADE", "NO_RULES", "violations", "python_source"]
+__all__ = ["Rules", "READY_MADE", "NO_RULES", "violations", "python_source", "syntax_errors", "SyntaxProblem"]
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ _OPAQUE_NAMES = {"importlib", "__builtins__", "builtins", "__wrapped__", "__glob
                  "setprofile", "settrace", "_getframe", "gc", "ctypes", "get_ipython", "inspect",
                  "attrgetter", "methodcaller", "pkgutil", "runpy", "FunctionType", "CodeType",
                  "pickle", "marshal", "dill", "cloudpickle", "shelve", "copyreg", "subprocess",
-                 "system", "popen", "multiprocessing", "execv", "execve", "spawnv"}
+                 "system", "popen", "multiprocessing", "execv", "execve", "spawnv", "_thread"}
 _BUILTINS = set(dir(builtins))
 
 #: The grading itself: importing any part of it counts against every problem, used or not.
@@ -90,17 +90,47 @@ class _Scope:
     own: set[str] = field(default_factory=set)  # names the code binds itself (see _own_names)
 
 
-def _scope(sources: Iterable[str]) -> tuple[_Scope, list[str]]:
+@dataclass(frozen=True)
+class SyntaxProblem:
+    """A code cell that is not Python: ``index`` into the sources, the line and the message."""
+
+    index: int
+    line: int | None
+    message: str
+
+
+def _parse(src: str) -> ast.Module | SyntaxProblem:
+    try:
+        return ast.parse(python_source(src))
+    except SyntaxError as exc:
+        return SyntaxProblem(-1, exc.lineno, exc.msg)
+    except (ValueError, RecursionError) as exc:  # NUL bytes, absurd nesting
+        return SyntaxProblem(-1, None, str(exc)[:200])
+
+
+def syntax_errors(sources: Sequence[str]) -> list[SyntaxProblem]:
+    """The cells of ``sources`` that do not parse as Python (after IPython's own transforms).
+
+    Such a cell never ran: the kernel compiles a cell before it runs any of it. So it is
+    left out of :func:`violations` (it can neither break nor hide a rule) and costs only the
+    functions it leaves undefined, whose checks say where the error is.
+    """
+    out = []
+    for k, src in enumerate(sources):
+        tree = _parse(src)
+        if isinstance(tree, SyntaxProblem):
+            out.append(SyntaxProblem(k, tree.line, tree.message))
+    return out
+
+
+def _scope(sources: Iterable[str]) -> _Scope:
     defs: dict[str, list[ast.AST]] = {}
     assigns: dict[str, list[ast.AST]] = {}
     top: list[ast.AST] = []
-    unreadable = []
-    for k, src in enumerate(sources):
-        try:
-            tree = ast.parse(python_source(src))
-        except SyntaxError as exc:
-            unreadable.append(f"cell {k + 1}: {exc.msg} (line {exc.lineno})")
-            continue
+    for src in sources:
+        tree = _parse(src)
+        if isinstance(tree, SyntaxProblem):
+            continue  # it never ran (see syntax_errors)
         magics = _Magics()
         tree = magics.visit(tree)
         tree.body += magics.code
@@ -131,7 +161,7 @@ def _scope(sources: Iterable[str]) -> tuple[_Scope, list[str]]:
                         for n in ast.walk(tgt):
                             if isinstance(n, ast.Name):
                                 assigns.setdefault(n.id, []).append(node)
-    return _Scope(defs, assigns, top), unreadable
+    return _Scope(defs, assigns, top)
 
 
 class _Magics(ast.NodeTransformer):
@@ -254,7 +284,7 @@ def _names_read(node: ast.AST) -> set[str]:
 
 
 def violations(sources: Sequence[str], function: str, rules: Rules = READY_MADE,
-               graded: Iterable[str] = ()) -> list[str]:
+               graded: Iterable[str] = (), course_names: Iterable[str] = ()) -> list[str]:
     """What in ``function``, all it reaches, and the rest of the code breaks ``rules``.
 
     ``sources``: the code cells of the notebook that the student could write, in order
@@ -265,13 +295,19 @@ def violations(sources: Sequence[str], function: str, rules: Rules = READY_MADE,
     code can swap the function under test or the grading itself) and read
     ``"elsewhere in the notebook: ..."``. Code that does not parse is reported: it cannot
     be checked. ``graded``: the other functions under test; what they use is reported by
-    their own checks, not here. Empty when nothing breaks the rules.
+    their own checks, not here. ``course_names``: names the course's own cells bind (a test
+    cell's reference object, the grading module): forbidden too, even where the student's
+    code also binds them. A cell that does not parse never ran and is left out (see
+    :func:`syntax_errors`). Empty when nothing breaks the rules.
     """
     if not rules:
         return []
-    scope, unreadable = _scope(sources)
-    own = scope.own = _own_names(scope)
-    out = [f"a cell cannot be read as Python ({u})" for u in unreadable]
+    course_names = frozenset(course_names)
+    if course_names:
+        rules = Rules(rules.names | course_names, rules.modules, rules.why)
+    scope = _scope(sources)
+    own = scope.own = _own_names(scope) - course_names
+    out: list[str] = []
     covered: set[int] = set()
     out += _reach(scope, [function], rules, covered, lambda name: name if name == function
                   else f"{name} (used by {function})")
