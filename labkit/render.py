@@ -25,6 +25,10 @@ What this module adds to ``mujoco.Renderer``:
   the model's own preferred azimuth/elevation (``<visual><global azimuth elevation>``);
 * joint vectors checked against the model (``nq``, or the joints named in ``joints=``),
   with the model check, joint lookup and ``qpos`` writing of :mod:`labkit.sim`;
+* ``show=``: what MuJoCo's own visualization draws on top of the robot, by name
+  (:data:`SHOW`): joint axes (``mjtVisFlag.mjVIS_JOINT``), one kind of frame (site, body,
+  geom or world frames: ``mjtFrame``), centres of mass, ... as a ``mujoco.MjvOption``
+  (:func:`scene_option`) handed to ``update_scene``;
 * ``LABKIT_MODE=grading`` (see :mod:`labkit.mode`): tiny black frames, no GL at all.
 
 Showing and saving pixels (``show_image``, ``show_video``, ``save_image``,
@@ -50,9 +54,9 @@ import mujoco  # noqa: E402  (after the GL backend is chosen, on purpose)
 from labkit.gl import GLUnavailableError  # noqa: E402
 from labkit.media import Video, save_image, save_video, show_image, show_video  # noqa: E402
 
-__all__ = ["PRESETS", "GLUnavailableError", "RobotRenderer", "Video", "animate", "frame_camera",
+__all__ = ["PRESETS", "SHOW", "GLUnavailableError", "RobotRenderer", "Video", "animate", "frame_camera",
            "joint_qpos_indices", "render_image", "render_trajectory", "resolve_preset",
-           "save_image", "save_video", "show_image", "show_video"]
+           "save_image", "save_video", "scene_option", "show_image", "show_video"]
 
 #: Quality presets. ``fast``: no shadows, reflections, skybox or multisampling (for CPU
 #: rasterisers). ``default``: the model's own visual settings. ``quality``: the model's
@@ -67,6 +71,55 @@ GRADING_MAX_FRAMES = 3
 MAX_SIDE = 8192
 #: Default number of configurations of a trajectory used to frame the camera.
 _FRAMING_SAMPLES = 12
+
+#: What ``show=`` can ask MuJoCo's visualization to draw (``mujoco.MjvOption``): name ->
+#: ``mjtVisFlag`` (a flag, any number of them) or ``mjtFrame`` (a frame kind; MuJoCo draws one
+#: kind at a time, so at most one of these). Joint axes are arrows in the positive direction
+#: of each hinge (right-hand rule) or slide; frames are x, y, z in red, green, blue.
+SHOW = {
+    "joints": mujoco.mjtVisFlag.mjVIS_JOINT,
+    "com": mujoco.mjtVisFlag.mjVIS_COM,
+    "actuators": mujoco.mjtVisFlag.mjVIS_ACTUATOR,
+    "transparent": mujoco.mjtVisFlag.mjVIS_TRANSPARENT,
+    "site_frames": mujoco.mjtFrame.mjFRAME_SITE,
+    "body_frames": mujoco.mjtFrame.mjFRAME_BODY,
+    "geom_frames": mujoco.mjtFrame.mjFRAME_GEOM,
+    "world_frame": mujoco.mjtFrame.mjFRAME_WORLD,
+}
+
+
+def scene_option(show=()) -> mujoco.MjvOption:
+    """A ``mujoco.MjvOption`` that draws what ``show`` names (see :data:`SHOW`).
+
+    ``show``: a name or a list/tuple of names, e.g. ``("joints", "site_frames")``; empty:
+    MuJoCo's defaults. Raises ``ValueError`` for an unknown name or two kinds of frame
+    (MuJoCo draws one kind at a time), ``TypeError`` for anything but strings.
+    """
+    names = (show,) if isinstance(show, str) else show
+    if names is None:
+        names = ()
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+        raise TypeError(f"show must be a name or a list of names from {sorted(SHOW)}, got {show!r}")
+    unknown = [n for n in names if n not in SHOW]
+    if unknown:
+        raise ValueError(f"show: unknown name(s) {unknown}; choose from {sorted(SHOW)}")
+    frames = [n for n in dict.fromkeys(names) if isinstance(SHOW[n], mujoco.mjtFrame)]
+    if len(frames) > 1:
+        raise ValueError(f"show: MuJoCo draws one kind of frame at a time, got {frames}; keep one")
+    option = mujoco.MjvOption()
+    for n in names:
+        if isinstance(SHOW[n], mujoco.mjtFrame):
+            option.frame = SHOW[n]
+        else:
+            option.flags[SHOW[n]] = 1
+    if "site_frames" in names:        # frames of sites in every group, not only groups 0-2
+        option.sitegroup[:] = 1
+    return option
+
+
+#: The ``model.vis.scale`` entries that ``show_scale`` multiplies (arrow and frame sizes).
+_MARKER_SCALES = ("jointlength", "jointwidth", "framelength", "framewidth")
+
 
 _FAST_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
              mujoco.mjtRndFlag.mjRND_SKYBOX)
@@ -255,17 +308,22 @@ class RobotRenderer:
     (``azimuth``, ``elevation``, ``margin``), a model camera name or id, or a
     ``mujoco.MjvCamera``. ``preset``: see :data:`PRESETS`. ``joints``: names of the
     hinge/slide joints whose values :meth:`render` receives (default: all of qpos).
+    ``show``: what MuJoCo's visualization adds (joint axes, site frames, ...; see :data:`SHOW`);
+    ``show_scale``: a factor (> 0) on the size of those joint arrows and frames (MuJoCo sizes
+    them from ``model.vis.scale`` and the model's mean body size; the model is left as it was).
 
     Use as a context manager, or call :meth:`close`, to free the GL context promptly.
     """
 
     def __init__(self, model, width: int = 640, height: int = 480, *, camera=None,
-                 preset: str = "auto", joints=None):
+                 preset: str = "auto", joints=None, show=(), show_scale: float = 1.0):
         self._renderer = None  # first, so that close()/__del__ work if a check below fails
         sim.check_model(model)
         self.width, self.height = _checks.image_size(width, height, MAX_SIDE)
         self.model = model
         self.preset = resolve_preset(preset)
+        self.option = scene_option(show)
+        self.show_scale = _checks.positive_number(show_scale, "show_scale")
         self.joints = joints
         self._addr = joint_qpos_indices(model, joints)
         self._data = mujoco.MjData(model)
@@ -371,7 +429,15 @@ class RobotRenderer:
         if self._camera is None:
             self._camera = frame_camera(self.model, data=d, aspect=self.width / self.height,
                                         **self._frame_opts)
-        self._renderer.update_scene(d, camera=self._camera)
+        scale = self.model.vis.scale
+        saved = [getattr(scale, k) for k in _MARKER_SCALES]
+        try:
+            for k, v in zip(_MARKER_SCALES, saved):
+                setattr(scale, k, v * self.show_scale)
+            self._renderer.update_scene(d, camera=self._camera, scene_option=self.option)
+        finally:
+            for k, v in zip(_MARKER_SCALES, saved):
+                setattr(scale, k, v)
         return self._renderer.render()
 
     def close(self) -> None:
@@ -394,16 +460,17 @@ class RobotRenderer:
 
 
 def render_image(model, qpos=None, *, data=None, width: int = 640, height: int = 480,
-                 camera=None, preset: str = "auto", joints=None) -> np.ndarray:
+                 camera=None, preset: str = "auto", joints=None, show=(),
+                 show_scale: float = 1.0) -> np.ndarray:
     """One image ``(height, width, 3)`` uint8 of ``model`` at ``qpos`` (or ``data``).
 
     ``qpos``: ``(nq,)``, or ``(k,)`` values of the ``joints`` named (the rest at qpos0);
-    ``None``: qpos0. ``camera``/``preset``: as :class:`RobotRenderer`. Each call creates
+    ``None``: qpos0. ``camera``/``preset``/``show``/``show_scale``: as :class:`RobotRenderer`. Each call creates
     and frees a GL context (~0.5 s on a CPU); for many frames use :func:`render_trajectory`
     or one :class:`RobotRenderer`. In grading mode: a ``(48, 64, 3)`` black image.
     """
     with RobotRenderer(model, width, height, camera=camera, preset=preset,
-                       joints=joints) as r:
+                       joints=joints, show=show, show_scale=show_scale) as r:
         return r.render(qpos, data=data)
 
 
@@ -417,7 +484,7 @@ def _progress(iterable, total: int, progress: bool | None, desc: str):
 
 def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, camera=None,
                       preset: str = "auto", progress: bool | None = None,
-                      joints=None) -> np.ndarray:
+                      joints=None, show=(), show_scale: float = 1.0) -> np.ndarray:
     """Frames ``(T, height, width, 3)`` uint8 along a joint trajectory, one GL context.
 
     ``qpos_traj``: ``(T, nq)``, or ``(T, k)`` for the ``joints`` named (others at qpos0).
@@ -433,7 +500,7 @@ def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, 
     if mode.run_mode() == "grading":
         return np.zeros((min(len(traj), GRADING_MAX_FRAMES),) + GRADING_SIZE + (3,), np.uint8)
     with RobotRenderer(model, width, height, camera=camera, preset=preset,
-                       joints=joints) as r:
+                       joints=joints, show=show, show_scale=show_scale) as r:
         if r._camera is None:
             pick = np.unique(np.linspace(0, len(traj) - 1, _FRAMING_SAMPLES).round().astype(int))
             r.frame(traj[pick])
@@ -445,7 +512,7 @@ def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, 
 
 def animate(model, qpos_traj, *, fps: float = 30, width: int = 640, height: int = 480,
             camera=None, preset: str = "auto", joints=None, progress: bool | None = None,
-            path=None) -> Video:
+            path=None, show=(), show_scale: float = 1.0) -> Video:
     """Render a trajectory and return a :class:`Video` (shown when it ends a notebook cell).
 
     Arguments as :func:`render_trajectory`; ``fps`` is the playback rate (it should match
@@ -454,7 +521,8 @@ def animate(model, qpos_traj, *, fps: float = 30, width: int = 640, height: int 
     """
     fps = _checks.positive_number(fps, "fps")
     frames = render_trajectory(model, qpos_traj, width=width, height=height, camera=camera,
-                               preset=preset, progress=progress, joints=joints)
+                               preset=preset, progress=progress, joints=joints, show=show,
+                               show_scale=show_scale)
     video = Video(frames, fps)
     if path is not None:
         video.save(path)

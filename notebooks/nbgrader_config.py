@@ -35,6 +35,13 @@ from labkit.grading.nbgrader import configure  # noqa: E402
 
 configure(c)
 
+# Optional exercises of the task notebooks (worked derivations): released worked ("core", the
+# default), all as exercises ("all"), or a list of names; see labkit.exercises.
+import labkit.exercises  # noqa: E402
+
+labkit.exercises.configure(c)
+c.OptionalExercises.release = "core"
+
 # Discussion answers in the (ungraded) task notebooks are markdown cells whose model answer
 # sits between "<!-- ### BEGIN SOLUTION -->" and "<!-- ### END SOLUTION -->" (HTML comments, so
 # the instructor version reads normally); the release shows "YOUR ANSWER HERE" instead. nbgrader
