@@ -50,7 +50,7 @@ import sys
 from pathlib import Path
 
 from nbconvert.preprocessors import Preprocessor
-from traitlets import Enum, List, Unicode, Union, validate
+from traitlets import Bool, Enum, List, Unicode, Union, validate
 
 __all__ = ["OptionalExercises", "configure", "catalogue", "LEVELS", "META_KEY"]
 
@@ -112,6 +112,7 @@ class OptionalExercises(Preprocessor):
     """nbgrader ``GenerateAssignment`` preprocessor: release optional exercises worked or as
     exercises, as :attr:`release` says (see the module docstring for the marking)."""
 
+    enabled = Bool(True, help="nbconvert runs a preprocessor only when enabled").tag(config=True)
     release = Union([Enum(LEVELS), List(Unicode())], default_value="core",
                     help="Which optional exercises a release hands out as exercises: 'core' "
                          "(none: all worked, the default), 'all', or a list of exercise names "
