@@ -1,16 +1,25 @@
-"""labkit.practice: the self-check of the Task 0 exercise and the textbook logarithm."""
+"""labkit.practice: self-checks that print (never raise), fallbacks, the textbook logarithm."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from labkit import lie, practice
+import labkit as lk
+from labkit import lie, practice, robots
+
+
+def _out(capsys, fn, *args, **kwargs) -> str:
+    fn(*args, **kwargs)                       # never raises
+    return capsys.readouterr().out
+
+
+def blank(*args):
+    raise NotImplementedError()
 
 
 def test_textbook_log_passes_its_own_check(capsys):
-    practice.check_log_so3(practice.log_so3_textbook)
-    assert "correct in all three cases" in capsys.readouterr().out
+    assert "correct in all three cases" in _out(capsys, practice.check_log_so3, practice.log_so3_textbook)
 
 
 def test_textbook_log_inverts_exp_away_from_the_edges():
@@ -19,6 +28,13 @@ def test_textbook_log_inverts_exp_away_from_the_edges():
         w = rng.normal(size=3)
         r = w / np.linalg.norm(w) * rng.uniform(0.1, 3.0)
         np.testing.assert_allclose(practice.log_so3_textbook(lie.exp_so3(r)), r, atol=1e-9)
+
+
+def test_textbook_log_takes_the_largest_diagonal_at_a_half_turn_in_the_xy_plane():
+    R = lie.exp_so3(np.pi * np.array([0.6, 0.8, 0.0]))
+    assert abs(1 + R[2, 2]) < 1e-12                       # 1 + r33 = 2 omega_z^2 = 0
+    r = practice.log_so3_textbook(R)
+    assert np.allclose(np.abs(r), np.pi * np.array([0.6, 0.8, 0.0]), atol=1e-12)
 
 
 def _case3_only(R):
@@ -38,23 +54,100 @@ def _case3_only(R):
     (lambda R: None, "forget `return`"),
     (lambda R: 1 / 0, "ZeroDivisionError"),
 ])
-def test_wrong_logs_get_feedback_that_names_the_mistake(fn, message):
-    with pytest.raises(AssertionError, match=message):
-        practice.check_log_so3(fn)
+def test_wrong_logs_get_feedback_that_names_the_mistake(capsys, fn, message):
+    out = _out(capsys, practice.check_log_so3, fn)
+    assert message in out and "Not right yet" in out
 
 
-def test_r33_column_at_a_half_turn_about_x_is_named():
+def test_r33_column_fails_at_every_half_turn_in_the_xy_plane(capsys):
     def r33_only(R):
         c = (np.trace(R) - 1) / 2
-        if c <= -1:
+        if c <= -1 and R[2, 2] < 1 - 1e-9 and not np.isclose(R[0, 0], 1) and not np.isclose(R[1, 1], 1):
             return np.pi * np.array([R[0, 2], R[1, 2], 1 + R[2, 2]]) / np.sqrt(2 * (1 + R[2, 2]))
         return practice.log_so3_textbook(R)
-    with pytest.raises(AssertionError, match="1 \\+ r33 > 0"):
-        practice.check_log_so3(r33_only)
+    out = _out(capsys, practice.check_log_so3, r33_only)
+    assert "(0.6, 0.8, 0)" in out and "largest 1 + r_kk" in out
 
 
-def test_an_unwritten_exercise_says_so():
-    def blank(R):
-        raise NotImplementedError()
-    with pytest.raises(AssertionError, match="not written yet"):
-        practice.check_log_so3(blank)
+@pytest.mark.parametrize("check, args", [
+    (practice.check_log_so3, ()), (practice.check_rodrigues, ()), (practice.check_exp_se3, ()),
+    (practice.check_pose, ({"a": np.zeros(3)},)), (practice.check_jacobian, ({"a": np.zeros(3)},)),
+])
+def test_an_unwritten_exercise_says_not_yet_without_raising(capsys, check, args):
+    kwargs = {"reference": robots.three_r()} if args else {}
+    out = _out(capsys, check, blank, *args, **kwargs)
+    assert "blank: not yet written" in out and "wrong" not in out
+
+
+def test_screws_and_mjcf_not_yet(capsys):
+    assert "not yet written" in _out(capsys, practice.check_screws, blank, 1.0, reference=robots.three_r())
+    assert "wrist_xml: not yet written" in _out(capsys, practice.check_mjcf, blank, site="ee",
+                                                reference=robots.three_r(), configs={"a": np.zeros(3)},
+                                                name="wrist_xml")
+
+
+def test_right_answers_pass(capsys):
+    arm = robots.three_r()
+    assert "correct in all 4 cases" in _out(capsys, practice.check_rodrigues, lambda w, t: lie.exp_so3(w * t))
+    assert "correct in all 4 cases" in _out(capsys, practice.check_exp_se3, lie.exp_se3)
+    assert "correct at all 2" in _out(capsys, practice.check_pose, arm.fk, {"a": np.zeros(3), "b": np.ones(3)},
+                                      reference=arm)
+    assert "right" in _out(capsys, practice.check_screws, lambda: (arm.S_list, arm.M), reference=arm)
+    assert "correct" in _out(capsys, practice.check_mjcf, practice.three_r_mjcf, site="ee", reference=arm,
+                             configs={"a": np.zeros(3), "b": np.radians([30, -45, 60])})
+
+
+def test_known_mistakes_are_named(capsys):
+    out = _out(capsys, practice.check_rodrigues, lambda w, t: lie.exp_so3(w * t).T)
+    assert "transposed" in out
+    out = _out(capsys, practice.check_exp_se3, lambda S, t: lie.make_transform(lie.exp_so3(S[:3] * t), S[3:] * t))
+    assert "G(theta) v" in out
+    arm = robots.three_r()
+    S = arm.S_list.copy()
+    S[:, 1] *= -1
+    out = _out(capsys, practice.check_screws, lambda: (S, arm.M), reference=arm)
+    assert "joint 2" in out and "wrong way" in out
+    out = _out(capsys, practice.check_pose, lambda th: arm.fk(np.degrees(th)), {"b": np.ones(3)}, reference=arm)
+    assert "degrees" in out
+
+
+def test_mjcf_that_does_not_compile_is_reported(capsys):
+    out = _out(capsys, practice.check_mjcf, lambda: "<mujoco><worldbody><body></mujoco>", site="ee",
+               reference=robots.three_r(), configs={"a": np.zeros(3)})
+    assert "could not read the MJCF" in out
+
+
+def test_or_labkit_falls_back_once_and_says_so(capsys):
+    f = practice.or_labkit(blank, lambda x: 2 * x, "double")
+    assert f(2) == 4 and f(3) == 6
+    assert capsys.readouterr().out.count("blank is not yet written: the cells below use double instead.") == 1
+    g = practice.or_labkit(lambda x: x + 1, lambda x: 0)
+    assert g(1) == 2
+    with pytest.raises(TypeError):
+        practice.or_labkit(1, lambda: 0)
+    h = practice.or_labkit(lambda: 1 / 0, lambda: 0)
+    with pytest.raises(ZeroDivisionError):     # a real error is not hidden
+        h()
+
+
+def test_urdf_screws_matches_the_urdf_chain(tmp_path):
+    from labkit import urdf
+
+    text = '''<robot name="rp"><link name="base"/><link name="arm"/><link name="tool"/>
+      <joint name="turn" type="revolute"><parent link="base"/><child link="arm"/>
+        <origin xyz="0 0 0.5" rpy="0 0 0.3"/><axis xyz="0 0 1"/></joint>
+      <joint name="reach" type="prismatic"><parent link="arm"/><child link="tool"/>
+        <origin xyz="0.1 0 0" rpy="0 1.5708 0"/><axis xyz="0 0 1"/></joint></robot>'''
+    robot = urdf.parse_urdf(text)
+    S, M, homes = practice.urdf_screws(robot.path("base", "tool"))
+    chain = urdf.chain_from_urdf(robot, "base", "tool")
+    np.testing.assert_allclose(S, chain.S_list, atol=1e-12)
+    np.testing.assert_allclose(M, chain.M, atol=1e-12)
+    assert list(homes) == ["arm", "tool"]
+
+
+def test_three_r_mjcf_validates():
+    with pytest.raises(ValueError, match="L1"):
+        practice.three_r_mjcf(-1.0)
+    with pytest.raises(TypeError, match="wrist"):
+        practice.three_r_mjcf(wrist=3)

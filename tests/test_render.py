@@ -241,3 +241,21 @@ def test_frame_camera_checks_data(so101):
     d = mujoco.MjData(so101)
     mujoco.mj_kinematics(so101, d)
     assert render.frame_camera(so101, data=d).distance > 0
+
+
+def test_show_draws_mujoco_visualization_and_is_validated():
+    """show= builds MuJoCo's MjvOption: joint arrows (mjVIS_JOINT) and one kind of frame."""
+    import mujoco
+
+    from labkit import render
+
+    opt = render.scene_option(("joints", "site_frames"))
+    assert opt.flags[mujoco.mjtVisFlag.mjVIS_JOINT] == 1
+    assert opt.frame == mujoco.mjtFrame.mjFRAME_SITE and all(opt.sitegroup)
+    assert render.scene_option("body_frames").frame == mujoco.mjtFrame.mjFRAME_BODY
+    with pytest.raises(ValueError, match="unknown name"):
+        render.scene_option(("joint",))
+    with pytest.raises(ValueError, match="one kind of frame"):
+        render.scene_option(("site_frames", "body_frames"))
+    with pytest.raises(TypeError):
+        render.scene_option(3)
