@@ -117,8 +117,8 @@ def three_r_home(out: Path, fast: bool) -> Path:
 
     fig, ax = _figure3d((6.4, 5.2), 60 if fast else 110)
     plot.plot_schematic(
-        robots.three_r(), ax=ax, joint_size=0.32, arrow_shift=[0, -1.2, 0],
-        label_offsets={2: (0, 0.0, 0.12)},
+        robots.three_r(), ax=ax, joint_size=0.32, arrow_shift=[-1.35, -1.2, -1.35],
+        label_offsets={1: (-0.12, 0.0, 0.1), 2: (0, 0.0, 0.12), 3: (0.0, 0.0, -0.18)},
         frame_label_offset=(0.0, 0.45, -0.35),
         dimensions=[((0, 0, 0), (1, 0, 0), "$L_1$", (0, 0, 0.45)),
                     ((1, 0, 0), (1, 0, -1), "$L_2$", (0.45, 0, 0))])
