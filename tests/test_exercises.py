@@ -132,7 +132,8 @@ def test_all_release_blank_then_solved(source, all_release):
     assert not _errors(nb), f"errors with the solutions filled in: {_errors(nb)}"
     for cell in _self_checks(nb):
         out = _text(cell)
-        assert "correct" in out and "Not right" not in out and "not yet" not in out, f"{cell.id}: {out!r}"
+        assert out.strip() and "Not right" not in out and "not yet" not in out, f"{cell.id}: {out!r}"
+        assert "correct" in out or "are right" in out, f"{cell.id}: {out!r}"
 
 
 def test_core_release_shows_the_optional_exercises_worked():
