@@ -5,8 +5,10 @@
                                  (no display: prints the URL to open instead of starting a browser)
     python3 lab.py --headless    set up, execute every notebook, write the HTML site to build/html/
     python3 lab.py test          set up with the test tools and run the whole test suite
-    python3 lab.py release|roster|collect|autograde|export|feedback|status|formgrader ...
-                                 the instructor's nbgrader workflow
+    python3 lab.py setup         set up the instructor's environment (labkit, nbgrader, the test
+                                 tools) and say what was installed; runs nothing else
+    python3 lab.py COMMAND ...   the instructor's commands (release, roster, collect, autograde,
+                                 status, export, feedback, formgrader): `python3 lab.py --commands`
     python3 lab.py sync-notebooks   rewrite the setup cell of every source notebook
     python3 lab.py publish DEST     write the student repository (no solutions, no hidden tests) to DEST
 
@@ -32,7 +34,10 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 PY = BIN / ("python.exe" if os.name == "nt" else "python")
-COURSE_COMMANDS = {"release", "roster", "collect", "autograde", "export", "feedback", "status", "formgrader"}
+#: This file's own commands; any other is the instructor's, forwarded to labkit.course.
+OWN_COMMANDS = {"lab", "--headless", "test", "setup", "publish", "sync-notebooks", "-h", "--help", "help"}
+#: What `setup` reports the versions of.
+KEY_PACKAGES = ("labkit", "nbgrader", "jupyterlab", "nbclient", "nbformat", "mujoco", "numpy", "pytest")
 
 
 def say(msg: str) -> None:
@@ -57,7 +62,8 @@ def ensure_env(extras: str) -> None:
            for e in covering):
         return
     stamp = VENV / f".labkit-{extras}"
-    say(f"installing labkit[{extras}] and its dependencies (first run: about a minute)")
+    say(f"installing labkit[{extras}] and its dependencies into {VENV.relative_to(ROOT)}/ (once; a few "
+        "minutes; `python3 lab.py setup` does only this)")
     run([PY, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--upgrade", "pip"])
     rc = run([PY, "-m", "pip", "install", "-q", "--disable-pip-version-check", "-e", f".[{extras}]"],
              cwd=ROOT)
@@ -148,9 +154,13 @@ def main(argv: list[str]) -> int:
             say("pytest collected no tests")
             return 1
         return rc
-    if cmd in COURSE_COMMANDS:
+    if cmd == "setup":
         ensure_env("test")
-        return run([PY, "-m", "labkit.course", *argv], cwd=ROOT)
+        say(f"environment ready: {VENV}")
+        return run([PY, "-c", "import importlib.metadata as m\n"
+                    f"for n in {KEY_PACKAGES!r}:\n"
+                    "    try: print(f'  {n} {m.version(n)}')\n"
+                    "    except m.PackageNotFoundError: print(f'  {n} (not installed)')"], cwd=ROOT)
     if cmd == "publish":
         ensure_env("notebooks")
         return run([PY, "-m", "labkit.publish", *argv[1:]], cwd=ROOT)
@@ -164,6 +174,11 @@ def main(argv: list[str]) -> int:
             return run([PY, "-m", "labkit.execute", "html", *[a for a in argv if a != "--headless"]],
                        cwd=ROOT)
         return open_lab(ROOT / "notebooks" / "release")
+    if cmd not in OWN_COMMANDS:  # the instructor's commands: labkit.course knows them (and says if not)
+        ensure_env("test")
+        if cmd == "--commands":
+            return run([PY, "-m", "labkit.course", "--help"], cwd=ROOT)
+        return run([PY, "-m", "labkit.course", *argv], cwd=ROOT)
     print(__doc__)
     say(f"unknown command {cmd!r}")
     return 2

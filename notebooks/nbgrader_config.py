@@ -31,9 +31,13 @@ c.Execute.interrupt_on_timeout = True
 
 # Grades are decided outside the student's kernel, which runs in a sandbox (bubblewrap):
 # see labkit.grading.nbgrader. Plain `nbgrader autograde` goes through it too.
-from labkit.grading.nbgrader import configure  # noqa: E402
+# (The course commands that only read -- status, export -- load this file for the course's
+# settings with LABKIT_COURSE_SETTINGS_ONLY set and skip the wiring: it imports nbgrader,
+# which takes seconds. nbgrader itself always loads it whole.)
+if not os.environ.get("LABKIT_COURSE_SETTINGS_ONLY"):
+    from labkit.grading.nbgrader import configure  # noqa: E402
 
-configure(c)
+    configure(c)
 
 # Discussion answers in the (ungraded) task notebooks are markdown cells whose model answer
 # sits between "<!-- ### BEGIN SOLUTION -->" and "<!-- ### END SOLUTION -->" (HTML comments, so
@@ -56,8 +60,8 @@ c.GenerateFeedback.preprocessors = [
 
 # =========================================================================== the course's week
 # Submissions from the LMS, the late policy, the roster and the gradebook's backups. Read
-# by `python3 lab.py roster|collect|autograde|status|export` (labkit.lms, labkit.roster,
-# labkit.gradebook) and, where nbgrader has the setting, by nbgrader itself.
+# by `python3 lab.py roster|collect|autograde|status|export` (labkit.course) and, where
+# nbgrader has the setting, by nbgrader itself.
 
 # Late policy, in one place. The due date is written into nbgrader's gradebook (the
 # assignment's duedate) before collecting and autograding; nbgrader compares each
@@ -66,30 +70,40 @@ c.GenerateFeedback.preprocessors = [
 c.LabCourse.duedates = {}
 # nbgrader's own late-submission step (AssignLatePenalties, part of `autograde`) asks
 # this plugin for each late notebook's penalty: 10 % of its score per started day late
-# after 15 minutes' grace, the whole score from 7 days on. nbgrader subtracts it in the
-# exports (score - late_submission_penalty); the formgrader shows it per submission.
-c.AssignLatePenalties.plugin_class = "labkit.gradebook.LatePenalty"
+# after 15 minutes' grace, the whole score from 7 days on. A file Canvas marked LATE is late
+# whatever the grace: the first day's penalty when its real time is unknown. `status` and
+# every export show the penalty; nbgrader's feedback page shows it too, its formgrader
+# does not (see docs/instructors.md).
+c.AssignLatePenalties.plugin_class = "labkit.course.plugins.LatePenaltyPlugin"
 c.LatePenalty.percent_per_day = 10.0
 c.LatePenalty.grace_minutes = 15.0
 c.LatePenalty.max_days = 7
 
 # Download names: Canvas, Moodle, Blackboard and plain <id>.ipynb / <id>/<any>.ipynb are
-# recognised (labkit.lms.SCHEMES). Another scheme: one regular expression, applied to
+# recognised (labkit.course.lms.SCHEMES). Another scheme: one regular expression, applied to
 # the file's absolute path, with the named groups student_id and file_id and optionally
 # timestamp -- nbgrader's own setting, tried first. Example (Blackboard-like):
 #   c.FileNameCollectorPlugin.named_regexp = r".*_(?P<student_id>\w+)_attempt_(?P<timestamp>[0-9\-]+)_(?P<file_id>.*)"
-c.LmsCollector.schemes = ["canvas", "moodle", "blackboard", "plain"]
+c.LmsNames.schemes = ["canvas", "moodle", "blackboard", "plain"]
 # `nbgrader zip_collect` reads the same names (lab.py collect adds: nothing is overwritten).
-c.ZipCollectApp.collector_plugin = "labkit.lms.LmsCollector"
+c.ZipCollectApp.collector_plugin = "labkit.course.plugins.LmsCollectorPlugin"
 # Times in file names (Blackboard's attempt time) are the LMS server's local time:
 c.LabCourse.lms_timezone = "UTC"
-# LMS downloads stamp every file with the download time; leave this off unless the file
-# times are the students' own (then a file time after the due date counts as late).
+# Canvas and Moodle stamp every file of a download with the download time; leave this off
+# unless the file times are the students' own (then a file time after the due date counts
+# as late). A zip's entry times and an unzipped folder's file times are read alike.
 c.LabCourse.trust_file_times = False
 
 # Grades back to the LMS (`lab.py export --lms canvas|moodle`): the assignment's column
-# name there. Canvas: "<title> (<assignment id>)" as in its own gradebook export.
+# title there, and Canvas's id of the assignment (the number in its URL): the Canvas
+# column is "<title> (<id>)", as in Canvas's own gradebook export, so the import lands in
+# that assignment (without the id Canvas creates a new column). Example:
+#   c.LabCourse.canvas_assignment_ids = {"lab2_problems": "4711"}
 c.LabCourse.lms_columns = {"lab2_problems": "Lab 2 problems"}
+c.LabCourse.canvas_assignment_ids = {}
+# Limits for reading a download (collect never opens archives inside it):
+c.LabCourse.max_notebook_mb = 20.0
+c.LabCourse.max_download_mb = 2000.0
 
 # Before each autograde run the gradebook is copied to backups/gradebook-<UTC time>.db;
 # this many copies are kept.

@@ -18,7 +18,12 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from labkit import course, gradebook, lms, roster
+from labkit.course import Course
+from labkit.course import exports, grades, roster
+from labkit.course.autograde import autograde
+from labkit.course.commands import release
+from labkit.course.late import LatePenalty, Lateness
+from labkit.course.lms import collect
 
 REPO = Path(__file__).resolve().parents[1]
 COURSE = REPO / "notebooks"
@@ -37,18 +42,19 @@ def released(tmp_path_factory) -> Path:
     shutil.copy(COURSE / "nbgrader_config.py", root / "nbgrader_config.py")
     with open(root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
         fh.write(f"\nc.LabCourse.duedates = {{'{ASSIGNMENT}': '{DUE}'}}\nc.LabCourse.gradebook_backups = 2\n"
-                 f"c.LabCourse.lms_columns = {{'{ASSIGNMENT}': 'Lab 2 problems (4711)'}}\n")
+                 f"c.LabCourse.lms_columns = {{'{ASSIGNMENT}': 'Lab 2 problems'}}\n"
+                 f"c.LabCourse.canvas_assignment_ids = {{'{ASSIGNMENT}': '4711'}}\n")
     shutil.copytree(COURSE / "source" / ASSIGNMENT, root / "source" / ASSIGNMENT)
-    course.release(ASSIGNMENT, root)
+    release(Course(root), ASSIGNMENT)
     return root
 
 
 @pytest.fixture
-def root(released, tmp_path) -> Path:
+def root(released, tmp_path) -> Course:
     """A fresh copy of the released course for each test."""
     dest = tmp_path / "course"
     shutil.copytree(released, dest)
-    return dest
+    return Course(dest)
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +80,8 @@ def _zip(path: Path, files: dict[str, str], mtime: float = AFTER_DUE) -> Path:
     return path
 
 
-def _stamp(root: Path, student: str) -> str:
-    return (root / "submitted" / student / ASSIGNMENT / "timestamp.txt").read_text()
+def _stamp(root: Course, student: str) -> str:
+    return (root.folder("submitted", student, ASSIGNMENT) / "timestamp.txt").read_text()
 
 
 def _canvas_roster(path: Path) -> Path:
@@ -94,27 +100,33 @@ def _canvas_roster(path: Path) -> Path:
 
 # --------------------------------------------------------------------------- collect
 
+def _states(root: Course) -> dict[str, str]:
+    return {r.student: r.state for r in grades.status(root, ASSIGNMENT).rows}
+
+
 def test_canvas_zip_maps_to_the_roster_and_records_times(root, notebooks, tmp_path):
-    roster.import_roster(_canvas_roster(tmp_path / "canvas_grades.csv"), root)
+    roster.import_roster(root, _canvas_roster(tmp_path / "canvas_grades.csv"))
     download = _zip(tmp_path / "lab2-problems submissions.zip", {
         "doejane_12345_67890_problems.ipynb": notebooks["solution"],
         "roemax_LATE_12346_67891_problems-1.ipynb": notebooks["degrees"],
         "poeada_12347_67892_notes.pdf": "%PDF",
         "lostsoul_55555_67893_problems.ipynb": notebooks["blank"],   # not on the roster
     })
-    done, skipped = course.collect(download, ASSIGNMENT, root)
-    assert {c.student: c.action for c in done} == {"s001": "new", "s002": "new", "55555": "new"}
-    assert all("canvas name" in c.detail for c in done)
-    assert any("notes.pdf: not a notebook" in line for line in skipped)
-    # Downloaded a day after the due date: the on-time one is recorded at the due date at
-    # the latest, the LATE one one second after it (Canvas names carry no time).
+    got = collect(root, download, ASSIGNMENT, "problems")
+    assert {p.student: p.action for p in got.placed} == {"s001": "new", "s002": "new", "55555": "new"}
+    assert all("canvas name" in p.reason for p in got.placed)
+    assert any(s.source.endswith("notes.pdf") and s.reason == "not a notebook" for s in got.skipped)
+    # Canvas names carry no time: the on-time one is recorded at the due date at the latest,
+    # the LATE one one second after it, marked late by an unknown amount.
     assert _stamp(root, "s001") == "2026-12-01 12:00:00.000000 UTC"
     assert _stamp(root, "s002") == "2026-12-01 12:00:01.000000 UTC"
-    assert (root / "submitted" / "s002" / ASSIGNMENT / "problems.ipynb").read_text() == notebooks["degrees"]
-    rows, strangers = roster.status(root, ASSIGNMENT)
-    assert {r["id"]: r["state"] for r in rows} == {"s001": "submitted", "s002": "late", "s003": "missing",
-                                                 "s004": "missing"}
-    assert strangers == ["55555"]
+    assert root.folder("submitted", "s002", ASSIGNMENT).joinpath("problems.ipynb").read_text() == notebooks["degrees"]
+    assert _states(root) == {"s001": "submitted", "s002": "late", "s003": "missing", "s004": "missing",
+                             "55555": "not on the roster"}
+    late = next(r for r in grades.status(root, ASSIGNMENT).rows if r.student == "s002").lateness
+    assert late == Lateness(1.0, marked=True, known=False) and late.describe() == "LATE (time unknown)"
+    # ... and it costs the first day's penalty although 1 s is inside the 15 min grace.
+    assert LatePenalty(config=root.config).penalty(30.0, late) == pytest.approx(3.0)
 
 
 def test_moodle_folders_and_files_zip_and_folder(root, notebooks, tmp_path):
@@ -123,23 +135,22 @@ def test_moodle_folders_and_files_zip_and_folder(root, notebooks, tmp_path):
                                   ["u1", "Jane", "Doe", "jane@uni.example"],
                                   ["u2", "Max", "Roe", "max@uni.example"],
                                   ["u3", "Ada", "Poe", "ada@uni.example"]])
-    roster.import_roster(tmp_path / "class.csv", root)
+    roster.import_roster(root, tmp_path / "class.csv")
     # "Download submissions in folders" (Moodle >= 3.1), as a folder someone unzipped ...
     folder = tmp_path / "moodle"
     _write(folder / "Jane Doe_501_assignsubmission_file" / "problems.ipynb", notebooks["solution"], 1795996800.0)
     _write(folder / "Max Roe_502_assignsubmission_file" / "problems.ipynb", notebooks["blank"], 1795996800.0)
     _write(folder / "Max Roe_502_assignsubmission_onlinetext" / "onlinetext.html", "<p>hi</p>")
-    done, skipped = course.collect(folder, ASSIGNMENT, root)
-    assert {c.student for c in done} == {"u1", "u2"}
-    assert all("id from the roster, by name" in c.detail for c in done)
-    assert _stamp(root, "u1") == "2026-11-30 00:00:00.000000 UTC"  # the file's own time, before the due date
-    assert any("onlinetext.html: not a notebook" in line for line in skipped)
+    got = collect(root, folder, ASSIGNMENT, "problems")
+    assert {p.student for p in got.placed} == {"u1", "u2"}
+    assert all("id from the roster, by name" in p.reason for p in got.placed)
+    assert _stamp(root, "u1") == "2026-11-30 00:00:00.000000 UTC"  # the file's time, before the due date
+    assert any(s.source.endswith("onlinetext.html") and s.reason == "not a notebook" for s in got.skipped)
     # ... and the older flat layout, as the zip Moodle gives.
     download = _zip(tmp_path / "LAB2-Problems-42.zip", {
         "Ada Poe_503_assignsubmission_file_problems.ipynb": notebooks["degrees"]})
-    done, _ = course.collect(download, ASSIGNMENT, root)
-    assert [(c.student, c.action) for c in done] == [("u3", "new")]
-    assert (root / "submitted" / "u3" / ASSIGNMENT / "problems.ipynb").read_text() == notebooks["degrees"]
+    got = collect(root, download, ASSIGNMENT, "problems")
+    assert [(p.student, p.action) for p in got.placed] == [("u3", "new")]
 
 
 def test_a_recollect_never_loses_the_older_or_the_newer_notebook(root, notebooks, tmp_path):
@@ -149,67 +160,69 @@ def test_a_recollect_never_loses_the_older_or_the_newer_notebook(root, notebooks
         _write(d / f"Lab 2_jdoe_attempt_{stamp}.txt", "Name: Jane Doe (jdoe)")
         return d
 
-    done, skipped = course.collect(blackboard("first", "2026-11-30-09-00-00", notebooks["degrees"]), ASSIGNMENT, root)
-    assert [(c.student, c.action) for c in done] == [("jdoe", "new")]
+    got = collect(root, blackboard("first", "2026-11-30-09-00-00", notebooks["degrees"]), ASSIGNMENT, "problems")
+    assert [(p.student, p.action) for p in got.placed] == [("jdoe", "new")]
     assert _stamp(root, "jdoe") == "2026-11-30 09:00:00.000000 UTC"
-    assert any(line.endswith(".txt: not a notebook") for line in skipped)
 
-    # A newer attempt replaces it; the older one is kept in superseded/.
-    done, _ = course.collect(blackboard("second", "2026-12-01-10-00-00", notebooks["solution"]), ASSIGNMENT, root)
-    assert [(c.student, c.action) for c in done] == [("jdoe", "replaced")]
-    assert (root / "submitted" / "jdoe" / ASSIGNMENT / "problems.ipynb").read_text() == notebooks["solution"]
-    kept = done[0].superseded
-    assert kept.parent == root / "superseded" / "jdoe" / ASSIGNMENT
+    # A newer attempt replaces it, saying what decided; the older one is kept in superseded/.
+    got = collect(root, blackboard("second", "2026-12-01-10-00-00", notebooks["solution"]), ASSIGNMENT, "problems")
+    assert [(p.student, p.action) for p in got.placed] == [("jdoe", "replaced")]
+    assert "submission times the platform states" in got.placed[0].reason
+    kept = got.placed[0].superseded
+    assert kept.parent == root.root / "superseded" / "jdoe" / ASSIGNMENT
     assert (kept / "problems.ipynb").read_text() == notebooks["degrees"]
     assert (kept / "timestamp.txt").read_text() == "2026-11-30 09:00:00.000000 UTC"
 
-    # An older download collected again: the newer one stays, the older one is kept too.
-    done, skipped = course.collect(blackboard("old", "2026-11-29-08-00-00", notebooks["blank"]), ASSIGNMENT, root)
-    assert done == []
-    assert any("older (2026-11-29 08:00:00" in line and "kept in superseded" in line for line in skipped)
-    assert (root / "submitted" / "jdoe" / ASSIGNMENT / "problems.ipynb").read_text() == notebooks["solution"]
-    kept_texts = sorted(p.read_text() for p in (root / "superseded").rglob("problems.ipynb"))
-    assert kept_texts == sorted([notebooks["degrees"], notebooks["blank"]])
+    # An older download collected again: the newer one stays, the older one is kept too, once.
+    for _ in range(2):
+        got = collect(root, blackboard("old", "2026-11-29-08-00-00", notebooks["blank"]), ASSIGNMENT, "problems")
+        assert got.placed == []
+        [line] = [s for s in got.skipped if s.source.endswith(".ipynb")]
+        assert "older than jdoe's collected notebook: submitted 2026-11-29 08:00:00 UTC vs 2026-12-01 10:00:00" \
+            in line.reason
+    assert root.folder("submitted", "jdoe", ASSIGNMENT).joinpath("problems.ipynb").read_text() == notebooks["solution"]
+    kept_texts = sorted(p.read_text() for p in (root.root / "superseded").rglob("problems.ipynb"))
+    assert kept_texts == sorted([notebooks["degrees"], notebooks["blank"]])  # no duplicate copies
 
-    # The same notebook again: nothing to do.
-    done, skipped = course.collect(blackboard("again", "2026-12-01-10-00-00", notebooks["solution"]), ASSIGNMENT, root)
-    assert done == [] and any("the same notebook as jdoe's collected one" in line for line in skipped)
-    # superseded/ is outside nbgrader's folders: only jdoe is a submission.
-    assert course.submitted_students(ASSIGNMENT, root) == ["jdoe"]
+    got = collect(root, blackboard("again", "2026-12-01-10-00-00", notebooks["solution"]), ASSIGNMENT, "problems")
+    assert got.placed == [] and any("the same notebook as jdoe's collected one" in s.reason for s in got.skipped)
+    assert root.submitted_students(ASSIGNMENT) == ["jdoe"]  # superseded/ is outside nbgrader's folders
 
 
-def test_a_custom_scheme_from_the_config(root, notebooks, tmp_path):
-    with open(root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+def test_a_custom_scheme_from_the_config(released, notebooks, tmp_path):
+    dest = tmp_path / "course"
+    shutil.copytree(released, dest)
+    with open(dest / "nbgrader_config.py", "a", encoding="utf-8") as fh:
         fh.write('\nc.FileNameCollectorPlugin.named_regexp = r".*/hw-(?P<student_id>[a-z0-9]+)-(?P<timestamp>'
                  r'\d{4}-\d\d-\d\d \d\d:\d\d)-(?P<file_id>.*)"' "\n")
+    root = Course(dest)
     _write(tmp_path / "mail" / "hw-kim7-2026-12-01 13:30-problems.ipynb", notebooks["solution"])
-    done, _ = course.collect(tmp_path / "mail", ASSIGNMENT, root)
-    assert [(c.student, c.action) for c in done] == [("kim7", "new")]
+    got = collect(root, tmp_path / "mail", ASSIGNMENT, "problems")
+    assert [(p.student, p.action) for p in got.placed] == [("kim7", "new")]
     assert _stamp(root, "kim7") == "2026-12-01 13:30:00.000000 UTC"
-    assert "custom name" in done[0].detail
+    assert "custom name" in got.placed[0].reason
 
 
 def test_the_roster_lists_who_is_missing_and_who_is_not_on_it(root, notebooks, tmp_path):
     with open(tmp_path / "class.csv", "w", newline="") as fh:
         csv.writer(fh).writerows([["id", "first_name", "last_name", "email"],
                                   ["s1", "Jane", "Doe", "j@x"], ["s2", "Max", "Roe", "m@x"]])
-    people = roster.import_roster(tmp_path / "class.csv", root)
+    people = roster.import_roster(root, tmp_path / "class.csv")
     assert [p.id for p in people] == ["s1", "s2"]
-    from nbgrader.api import Gradebook
-
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+    with root.gradebook() as gb:
         assert (gb.find_student("s2").first_name, gb.find_student("s2").email) == ("Max", "m@x")
     _write(tmp_path / "dl" / "s1.ipynb", notebooks["solution"], 1795996800.0)
     _write(tmp_path / "dl" / "visitor.ipynb", notebooks["blank"], 1795996800.0)
-    course.collect(tmp_path / "dl", ASSIGNMENT, root)
-    rows, strangers = roster.status(root, ASSIGNMENT)
-    assert [(r["id"], r["state"]) for r in rows] == [("s1", "submitted"), ("s2", "missing")]
-    assert strangers == ["visitor"]
+    collect(root, tmp_path / "dl", ASSIGNMENT, "problems")
+    st = grades.status(root, ASSIGNMENT)
+    assert [(r.student, r.state) for r in st.rows] == [("s1", "submitted"), ("s2", "missing"),
+                                                      ("visitor", "not on the roster")]
+    assert st.strangers == ["visitor"]
 
 
 def test_backups_keep_the_newest(root):
-    made = [gradebook.backup_gradebook(root) for _ in range(3)]
-    left = sorted((root / "backups").glob("gradebook-*.db"))
+    made = [root.backup_gradebook() for _ in range(3)]
+    left = sorted((root.root / "backups").glob("gradebook-*.db"))
     assert left == made[1:]  # gradebook_backups = 2 in this course's config
     import sqlite3
 
@@ -218,80 +231,96 @@ def test_backups_keep_the_newest(root):
 
 
 def test_late_penalty_plugin_follows_the_config(root):
-    plugin = gradebook._late_plugin(root)
-    assert isinstance(plugin, gradebook.LatePenalty)
+    from nbgrader.preprocessors import AssignLatePenalties
+
+    from labkit.course.plugins import LatePenaltyPlugin
+
+    step = AssignLatePenalties(config=root.nbgrader_config())
+    step.init_plugin()
+    plugin = step.plugin_inst
+    assert isinstance(plugin, LatePenaltyPlugin)
     day = 86400.0
     assert plugin.late_submission_penalty("s", 30.0, 10 * 60) is None          # within the grace
     assert plugin.late_submission_penalty("s", 30.0, 20 * 60) == pytest.approx(3.0)  # first day: 10 %
     assert plugin.late_submission_penalty("s", 30.0, 2.5 * day) == pytest.approx(9.0)
     assert plugin.late_submission_penalty("s", 30.0, 7 * day + 3600) == 30.0   # a week late: all of it
+    policy = LatePenalty(config=root.config)
+    assert policy.penalty(30.0, Lateness(60.0, marked=True)) == pytest.approx(3.0)   # LATE: no grace
+    assert policy.penalty(30.0, Lateness(1.5 * day, marked=True)) == pytest.approx(6.0)
 
 
 # --------------------------------------------------------------------------- the week, graded
 
 @pytest.mark.slow
 def test_week_late_penalty_manual_grade_and_lms_exports(root, notebooks, tmp_path):
-    from nbgrader.api import Gradebook
-
-    roster.import_roster(_canvas_roster(tmp_path / "canvas_grades.csv"), root)
+    roster.import_roster(root, _canvas_roster(tmp_path / "canvas_grades.csv"))
     download = _zip(tmp_path / "submissions.zip", {
         "doejane_12345_67890_problems.ipynb": notebooks["solution"],
         "roemax_LATE_12346_67891_problems.ipynb": notebooks["solution"],
         "poeada_12347_67892_problems.ipynb": notebooks["blank"],
     })
-    course.collect(download, ASSIGNMENT, root)
-    result = course.autograde(ASSIGNMENT, root, jobs=2, progress=False)
-    assert {s: r["score"] for s, r in result.items()} == {"s001": 30, "s002": 30, "s003": 0}
-
-    # The timestamps and the due date are in the gradebook; nbgrader's late step applied the policy.
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+    collect(root, download, ASSIGNMENT, "problems")
+    run = autograde(root, ASSIGNMENT, jobs=2, progress=False, release=release)
+    assert all(r.graded for r in run.reports.values()), run.reports
+    table = grades.scores(root, ASSIGNMENT)
+    assert {s: r.score for s, r in table.items()} == {"s001": 30, "s002": 30, "s003": 0}
+    # Canvas's LATE costs the first day although the recorded second is inside the grace:
+    # in the gradebook (nbgrader's late step and the penalties stored after grading) too.
+    with root.gradebook() as gb:
         assert str(gb.find_assignment(ASSIGNMENT).duedate) == "2026-12-01 12:00:00"
         late = gb.find_submission(ASSIGNMENT, "s002")
-        assert str(late.timestamp) == "2026-12-01 12:00:01" and late.total_seconds_late == 1
+        assert late.total_seconds_late == 1 and late.late_submission_penalty == pytest.approx(3.0)
         assert gb.find_submission(ASSIGNMENT, "s001").late_submission_penalty == 0
-    # 1 s late is within the 15 min grace: no penalty. Make it an hour late and re-grade.
-    (root / "submitted" / "s002" / ASSIGNMENT / "timestamp.txt").write_text("2026-12-01 13:00:00 UTC")
+    assert table["s002"].penalty == pytest.approx(3.0) and table["s002"].final == pytest.approx(27.0)
 
+    # The real time, written by the instructor: two and a half days late.
+    (root.folder("submitted", "s002", ASSIGNMENT) / "timestamp.txt").write_text("2026-12-04 00:00:00 UTC")
     # A manual grade and comment, as the formgrader stores them, on the blank submission.
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+    with root.gradebook() as gb:
         grade = gb.find_grade("p1_visible", "problems", ASSIGNMENT, "s003")
         grade.manual_score = 2.0
         comment = gb.find_comment("p1_solution", "problems", ASSIGNMENT, "s003")
         comment.manual_comment = "Right idea, see the screw axes."
         gb.db.commit()
+    assert grades.scores(root, ASSIGNMENT)["s003"].final == 2.0  # counts before any re-grade
 
-    course.autograde(ASSIGNMENT, root, jobs=2, progress=False, students=["s002", "s003"])
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+    autograde(root, ASSIGNMENT, jobs=2, progress=False, students=["s002", "s003"], release=release)
+    with root.gradebook() as gb:
         grade = gb.find_grade("p1_visible", "problems", ASSIGNMENT, "s003")
         assert grade.manual_score == 2.0 and grade.auto_score == 0  # kept by nbgrader's autograde --force
         assert gb.find_comment("p1_solution", "problems", ASSIGNMENT, "s003").manual_comment.startswith("Right")
-        assert gb.find_submission(ASSIGNMENT, "s003").score == 2.0
+        sub = gb.find_submission(ASSIGNMENT, "s003")
+        ours = grades.scores(root, ASSIGNMENT)
+        assert sub.score == ours["s003"].score == 2.0  # our reading of the gradebook is nbgrader's
         late = gb.find_submission(ASSIGNMENT, "s002")
-        assert late.total_seconds_late == 3600 and late.late_submission_penalty == pytest.approx(3.0)
-    assert len(list((root / "backups").glob("gradebook-*.db"))) == 2  # one per run, the newest 2 kept
+        assert late.total_seconds_late == 2.5 * 86400 and late.late_submission_penalty == pytest.approx(9.0)
+    assert len(list((root.root / "backups").glob("gradebook-*.db"))) == 2  # one per run, the newest 2 kept
 
-    # status and the per-problem export list every rostered student.
-    table = course.scores(ASSIGNMENT, root)
-    assert table["s002"]["late_penalty"] == pytest.approx(3.0)
-    path = course.export_grades(ASSIGNMENT, root)
+    # status and every export show the same penalty and final score.
+    path = exports.grades_csv(root, ASSIGNMENT).path
     with open(path, newline="") as fh:
         rows = {r["student_id"]: r for r in csv.DictReader(fh)}
-    assert {s: r["status"] for s, r in rows.items()} == {"s001": "submitted", "s002": "late", "s003": "submitted",
-                                                         "s004": "missing"}
-    assert (rows["s002"]["score"], rows["s002"]["late_penalty"], rows["s002"]["final_score"]) == ("30", "3", "27")
+    assert {s: r["status"].split(" (")[0] for s, r in rows.items()} == {
+        "s001": "submitted", "s002": "late", "s003": "submitted", "s004": "missing"}
+    assert (rows["s002"]["score"], rows["s002"]["max_score"], rows["s002"]["late_penalty"],
+            rows["s002"]["final_score"]) == ("30", "30", "9", "21")
     assert rows["s003"]["final_score"] == "2" and rows["s004"]["final_score"] == ""
 
-    # Canvas's gradebook import shape.
-    with open(course.export_grades(ASSIGNMENT, root, lms="canvas"), newline="") as fh:
+    # Canvas's gradebook import: the column titled with the Canvas assignment id from the settings.
+    out = exports.canvas_csv(root, ASSIGNMENT)
+    with open(out.path, newline="") as fh:
         canvas = list(csv.reader(fh))
     assert canvas[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "Lab 2 problems (4711)"]
     assert canvas[1] == ["    Points Possible", "", "", "", "", "30"]
     assert canvas[2:] == [["Doe, Jane", "12345", "s001", "jdoe", "Lab A", "30"],
-                          ["Roe, Max", "12346", "s002", "mroe", "Lab A", "27"],
+                          ["Roe, Max", "12346", "s002", "mroe", "Lab A", "21"],
                           ["Poe, Ada", "12347", "s003", "apoe", "Lab B", "2"],
                           ["Moe, Li", "12348", "s004", "lmoe", "Lab B", ""]]
-    # Moodle's CSV grade import shape.
-    with open(course.export_grades(ASSIGNMENT, root, lms="moodle"), newline="") as fh:
+    assert any("points possible in Canvas must be 30" in n for n in out.notes)
+    # Moodle's CSV grade import, in percent (its grade items are out of 100 by default).
+    out = exports.moodle_csv(root, ASSIGNMENT, as_percent=True)
+    with open(out.path, newline="") as fh:
         moodle = list(csv.reader(fh))
-    assert moodle[0] == ["First name", "Last name", "ID number", "Email address", "Lab 2 problems (4711)"]
-    assert moodle[2] == ["Max", "Roe", "s002", "", "27"]
+    assert moodle[0] == ["First name", "Last name", "ID number", "Email address", "Lab 2 problems"]
+    assert moodle[2] == ["Max", "Roe", "s002", "", "70"] and moodle[3][-1] == "6.67"
+    assert out.maximum == 100

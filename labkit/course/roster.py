@@ -1,10 +1,9 @@
-"""The class list: who is in the course, how LMS ids map to them, who submitted, late or not.
+"""The class list: who is in the course and how the LMS's ids map to them.
 
 ``python3 lab.py roster CLASSLIST.csv`` imports a class list into nbgrader's gradebook
 (students with names and email, shown by the formgrader) and keeps it as
 ``<course>/roster.csv``, the list that ``status`` and ``export`` go through: every
-rostered student appears there, submitted, late or missing, and submissions whose id is
-not on the roster are reported.
+rostered student appears there, submitted, late or missing.
 
 A class list is any of:
 
@@ -22,18 +21,19 @@ A class list is any of:
 The nbgrader id of a collected file is found by :meth:`Roster.resolve`: the LMS id, then
 the id, login or LMS id equal to the id in the file name, then the name (Canvas's
 ``lastfirst``, Moodle's ``First Last``) when exactly one rostered student has it.
-Without a match the id from the file name is used as it is.
+Without a match the id from the file name is used as it is (an *orphan*, healed by the
+next ``collect`` once the roster knows the id: see :mod:`labkit.course.submissions`).
 """
 
 from __future__ import annotations
 
 import csv
-import datetime as _dt
 import re
 from dataclasses import asdict, dataclass, fields
-from pathlib import Path
 
-__all__ = ["Person", "Roster", "read_class_list", "import_roster", "load", "status", "ROSTER_FILE"]
+from labkit.course.course import Course
+
+__all__ = ["Person", "Roster", "Match", "read_class_list", "import_roster", "load", "usable_id", "ROSTER_FILE"]
 
 ROSTER_FILE = "roster.csv"
 
@@ -53,12 +53,12 @@ class Person:
         return " ".join(p for p in (self.first_name, self.last_name) if p)
 
 
-def _key(name: str) -> str:
+def name_key(name: str) -> str:
     """A name compared the way LMS file names spell it: lower case, letters and digits only."""
     return re.sub(r"[\W_]+", "", name or "").casefold()
 
 
-_ALIASES = {
+ALIASES = {
     "id": ("id", "student_id", "student id", "username", "user"),
     "first_name": ("first_name", "first name", "firstname", "given name"),
     "last_name": ("last_name", "last name", "lastname", "surname", "family name"),
@@ -69,8 +69,8 @@ _ALIASES = {
 }
 
 
-def _column(header: dict[str, str], field: str) -> str | None:
-    for alias in _ALIASES[field]:
+def column_of(header: dict[str, str], field: str) -> str | None:
+    for alias in ALIASES[field]:
         if alias in header:
             return header[alias]
     return None
@@ -108,17 +108,17 @@ def read_class_list(path) -> list[Person]:
     else:
         if "id number" in header:  # Moodle participants export
             header["id"] = header["id number"]
-        id_col = _column(header, "id")
+        id_col = column_of(header, "id")
         if id_col is None:
-            raise ValueError(f"{path}: no id column (expected one of: {', '.join(_ALIASES['id'])}, "
+            raise ValueError(f"{path}: no id column (expected one of: {', '.join(ALIASES['id'])}, "
                              "or a Canvas gradebook export or Moodle grading worksheet)")
         for r in rows:
-            values = {f: (r.get(c) or "").strip() for f in _ALIASES if (c := _column(header, f))}
+            values = {f: (r.get(c) or "").strip() for f in ALIASES if (c := column_of(header, f))}
             if not values.get("id") and values.get("email"):
                 values["id"] = values["email"]
             if values.get("id"):
                 people.append(Person(**values))
-    bad = [p.id for p in people if not _usable_id(p.id)]
+    bad = [p.id for p in people if not usable_id(p.id)]
     if bad:
         raise ValueError(f"{path}: ids nbgrader cannot use as folder names: {', '.join(bad[:5])} "
                          "(letters, digits, _ . - @ only)")
@@ -128,39 +128,34 @@ def read_class_list(path) -> list[Person]:
     return people
 
 
-def _usable_id(sid: str) -> bool:
+def usable_id(sid: str) -> bool:
+    """Whether ``sid`` can be an nbgrader student id (a folder name): letters, digits, ``_ . - @ +``."""
     return bool(re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.@+-]*", sid or ""))
 
 
-def import_roster(path, root) -> list[Person]:
+def import_roster(course: Course, path) -> list[Person]:
     """Import a class list: students into nbgrader's gradebook, the list into ``roster.csv``.
 
     Students already in the gradebook are updated (names, email, LMS id), never removed;
     the new list replaces ``roster.csv``. Returns the people imported.
     """
-    from nbgrader.api import Gradebook
-
-    from labkit import course
-
-    root = course._root(root)
     people = read_class_list(path)
     if not people:
         raise ValueError(f"{path}: no students in it")
-    course._use_this_environment()
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+    with course.gradebook() as gb:
         for p in people:
             gb.update_or_create_student(p.id, first_name=p.first_name or None, last_name=p.last_name or None,
                                         email=p.email or None, lms_user_id=p.lms_id or None)
-    with open(root / ROSTER_FILE, "w", newline="", encoding="utf-8") as fh:
+    with open(course.file(ROSTER_FILE), "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, [f.name for f in fields(Person)])
         w.writeheader()
         w.writerows(asdict(p) for p in people)
     return people
 
 
-def load(root) -> list[Person]:
+def load(course: Course) -> list[Person]:
     """The course's roster (``roster.csv``), empty when none was imported."""
-    path = Path(root) / ROSTER_FILE
+    path = course.file(ROSTER_FILE)
     if not path.is_file():
         return []
     with open(path, newline="", encoding="utf-8") as fh:
@@ -168,19 +163,34 @@ def load(root) -> list[Person]:
                 for r in csv.DictReader(fh)]
 
 
+@dataclass(frozen=True)
+class Match:
+    """Who a download's file belongs to: ``student`` (None: nobody) and ``how`` it was found;
+    ``rostered`` is False for an orphan (an id from the file name the roster does not know)."""
+
+    student: str | None
+    how: str
+    rostered: bool
+
+
 class Roster:
     """Look-ups from what an LMS file name says to the rostered student."""
 
     def __init__(self, people: list[Person]):
-        self.people = people
-        self.by_id = {p.id: p for p in people}
-        self._ids: dict[str, set[str]] = {}
-        self._names: dict[str, set[str]] = {}
-        for p in people:
+        self.people = list(people)
+        self.by_id = {p.id: p for p in self.people}
+        self.ids: dict[str, set[str]] = {}
+        self.names: dict[str, set[str]] = {}
+        for p in self.people:
             for v in {p.id, p.login, p.lms_id} - {""}:
-                self._ids.setdefault(v.casefold(), set()).add(p.id)
-            for v in {_key(p.last_name + p.first_name), _key(p.first_name + p.last_name)} - {""}:
-                self._names.setdefault(v, set()).add(p.id)
+                self.ids.setdefault(v.casefold(), set()).add(p.id)
+            for v in {name_key(p.last_name + p.first_name), name_key(p.first_name + p.last_name)} - {""}:
+                self.names.setdefault(v, set()).add(p.id)
+
+    @classmethod
+    def of(cls, course: Course) -> "Roster":
+        """The course's roster."""
+        return cls(load(course))
 
     def __bool__(self) -> bool:
         return bool(self.people)
@@ -189,69 +199,16 @@ class Roster:
         return sid in self.by_id
 
     def resolve(self, student_id: str | None = None, lms_id: str | None = None,
-                name: str | None = None) -> tuple[str | None, str]:
-        """``(nbgrader id, how it was found)``; the id is None when nothing identifies a student."""
+                name: str | None = None) -> Match:
+        """Who a file is from, by its ``lms_id``, then ``student_id``, then ``name``."""
         for value, how in ((lms_id, "LMS id"), (student_id, "id")):
-            hits = self._ids.get((value or "").casefold(), set())
+            hits = self.ids.get((value or "").casefold(), set())
             if len(hits) == 1:
-                return next(iter(hits)), f"roster, by {how}"
-        hits = self._names.get(_key(name or ""), set())
+                return Match(next(iter(hits)), f"roster, by {how}", True)
+        hits = self.names.get(name_key(name or ""), set())
         if len(hits) == 1:
-            return next(iter(hits)), "roster, by name"
+            return Match(next(iter(hits)), "roster, by name", True)
         sid = student_id or lms_id
-        return (sid, "file name") if sid else (None, "no id in the file name")
-
-
-def _timestamp(folder: Path) -> _dt.datetime | None:
-    from nbgrader.utils import parse_utc
-
-    path = folder / "timestamp.txt"
-    if not path.is_file():
-        return None
-    try:
-        return parse_utc(path.read_text(encoding="utf-8").strip())
-    except ValueError:
-        return None
-
-
-def status(root, assignment: str) -> tuple[list[dict], list[str]]:
-    """Every rostered student's state for ``assignment``, then the submitted ids not on the roster.
-
-    A row: ``id, name, email, state`` (``missing``, ``submitted`` or ``late``),
-    ``timestamp`` (naive UTC or None) and ``late_by`` (a timedelta or None). Without a
-    roster the rows are the submitted students.
-    """
-    from labkit import course, gradebook
-
-    root = Path(root)
-    people = load(root)
-    submitted = set(course.submitted_students(assignment, root))
-    due = gradebook.duedate(root, assignment) or _gradebook_duedate(root, assignment)
-    roster = Roster(people)
-    ids = [p.id for p in people] if people else sorted(submitted)
-    rows = []
-    for sid in ids:
-        p = roster.by_id.get(sid) or Person(sid)
-        row = {"id": sid, "name": p.name, "email": p.email, "lms_id": p.lms_id, "login": p.login,
-               "section": p.section, "state": "missing", "timestamp": None, "late_by": None}
-        if sid in submitted:
-            ts = _timestamp(root / "submitted" / sid / assignment)
-            row["timestamp"] = ts
-            row["state"] = "submitted"
-            if ts is not None and due is not None and ts > due:
-                row["state"], row["late_by"] = "late", ts - due
-        rows.append(row)
-    strangers = sorted(submitted - set(roster.by_id)) if people else []
-    return rows, strangers
-
-
-def _gradebook_duedate(root: Path, assignment: str):
-    if not (root / "gradebook.db").is_file():
-        return None
-    from nbgrader.api import Gradebook, MissingEntry
-
-    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
-        try:
-            return gb.find_assignment(assignment).duedate
-        except MissingEntry:
-            return None
+        if not sid:
+            return Match(None, "no id in the file name", False)
+        return Match(sid, "file name (not on the roster)" if self.people else "file name", not self.people)

@@ -1,0 +1,276 @@
+"""The instructor's commands: one function per command, one argparse subcommand each.
+
+    python3 lab.py release            # source/ -> release/ (student version), gradebook, expected data
+    python3 lab.py roster CLASS.csv   # class list -> gradebook students + roster.csv
+    python3 lab.py collect DOWNLOAD   # an LMS zip or folder -> submitted/ (nothing lost)
+    python3 lab.py autograde          # every submission, protected; not graded ones with the cause
+    python3 lab.py formgrader         # Jupyter Lab with nbgrader's formgrader (manual grades)
+    python3 lab.py status             # every student: submitted, late, missing, not graded; scores
+    python3 lab.py feedback           # feedback/<student>/<assignment>/<notebook>.html
+    python3 lab.py export [--lms canvas|moodle] [--percent]
+
+(``python -m labkit.course ...`` is the same.) Options go anywhere after the command:
+``--course DIR`` (default: ``notebooks/`` of this checkout), ``--assignment NAME``
+(default: the course's one graded assignment), and each command's own (``--help``).
+The :class:`~labkit.course.course.Course` is built once here and passed to each command.
+nbgrader is imported only by the commands that run it (release, roster, autograde,
+feedback, formgrader): ``status`` and ``export`` answer in well under two seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import subprocess
+import sys
+
+from labkit.course.course import Course
+from labkit.course.exports import canvas_csv, grades_csv, moodle_csv
+from labkit.course.grades import Status, status
+from labkit.course.late import LatePenalty
+from labkit.course.lms import collect
+from labkit.course.roster import ROSTER_FILE, import_roster
+from labkit.course.text import clean, number, short_time
+
+__all__ = ["main", "COMMANDS", "release", "cmd_release", "cmd_roster", "cmd_collect", "cmd_autograde",
+           "cmd_status", "cmd_export", "cmd_feedback", "cmd_formgrader", "print_status", "feedback"]
+
+
+def release(course: Course, assignment: str):
+    """``nbgrader generate_assignment`` (source/ -> release/, the gradebook records the
+    assignment and its cells), then the expected data of the test cells when
+    ``labkit.grading.expected.build`` exists. Returns the release folder."""
+    result = course.api().generate_assignment(assignment, force=True, create=True)
+    if not result.get("success"):
+        detail = (result.get("error") or "").strip() or (result.get("log") or "").strip()
+        raise RuntimeError(f"generate_assignment {assignment} failed:\n{detail}")
+    if importlib.util.find_spec("labkit.grading.expected") is not None:
+        from labkit.grading import expected
+
+        build = getattr(expected, "build", None)
+        if build is not None:
+            build(course.root, assignment)
+    return course.folder("release", ".", assignment)
+
+
+def feedback(course: Course, assignment: str, students=None, progress: bool = True):
+    """``nbgrader generate_feedback`` for every (or each given) graded student; returns the pages."""
+    from tqdm.auto import tqdm
+
+    st = status(course, assignment)
+    graded = [r.student for r in st.rows if r.score is not None]
+    todo = [s for s in graded if not students or s in set(students)]
+    if not todo:
+        raise RuntimeError(f"no graded submissions of {assignment}: run autograde first")
+    api = course.api()
+    pages = []
+    for student in tqdm(todo, desc=f"feedback {assignment}", unit="student", disable=not progress):
+        result = api.generate_feedback(assignment, student, force=True)
+        if not result.get("success"):
+            raise RuntimeError(f"generate_feedback for {student} failed:\n{result.get('error') or result.get('log')}")
+        pages += sorted(course.folder("feedback", student, assignment).glob("*.html"))
+    return pages
+
+
+# --------------------------------------------------------------------------- printing
+
+def print_status(course: Course, st: Status) -> None:
+    """The status table: one line per student, the late penalty and the final score."""
+    problems = st.problems
+    if st.rostered:
+        n_in = sum(r.rostered for r in st.rows)
+        subs = sum(r.rostered and r.state not in ("missing",) for r in st.rows)
+        head = (f"{n_in} on the roster: {subs} submitted ({st.count('late')} late, {st.count('not graded')} "
+                f"not graded), {st.count('missing')} missing")
+    else:
+        head = f"{len(st.rows)} submitted ({st.count('late')} late, {st.count('not graded')} not graded)"
+    graded = sum(r.score is not None for r in st.rows)
+    due = f"; due {short_time(st.due)}" if st.due else "; no due date set (c.LabCourse.duedates)"
+    print(f"{st.assignment}: {head}, {graded} graded{due}  (course {course.root})")
+    if not st.rows:
+        return
+    print(f"  {'student':<16}{'name':<22}{'state':<20}" + "".join(f"{p:>6}" for p in problems)
+          + f"{'score':>8}{'late':>7}{'final':>10}")
+    for r in st.rows:
+        state = r.lateness.describe() if r.state == "late" else r.state
+        line = f"  {clean(r.student, 15):<16}{clean(r.person.name, 21):<22}{state:<20}"
+        if r.not_graded is not None:
+            print(f"{line}{r.not_graded.cause}")
+            continue
+        s = r.score
+        if s is None:
+            print(line + ("(not autograded yet)" if r.state != "missing" else ""))
+            continue
+        cells = "".join(f"{number(s.problems.get(p, (0, 0))[0]):>6}" for p in problems)
+        penalty = f"-{number(s.penalty)}" if s.penalty else ""
+        print(f"{line}{cells}{number(s.score):>8}{penalty:>7}{number(s.final):>6}/{number(s.max_score)}")
+    if any(r.state == "late" for r in st.rows):
+        print(f"  late policy: {LatePenalty(config=course.config).describe()}")
+    if st.strangers:
+        print(f"  not on the roster ({len(st.strangers)}): {', '.join(st.strangers)}")
+
+
+# --------------------------------------------------------------------------- commands
+
+def cmd_release(course: Course, args) -> int:
+    assignment = course.assignment(args.assignment)
+    out = release(course, assignment)
+    print(f"released {assignment}: {', '.join(p.name for p in sorted(out.glob('*.ipynb')))} in {out}")
+    return 0
+
+
+def cmd_roster(course: Course, args) -> int:
+    people = import_roster(course, args.class_list)
+    print(f"imported {len(people)} students into {course.db_path} and {course.file(ROSTER_FILE)}")
+    try:
+        assignment = course.assignment(args.assignment)
+    except ValueError:
+        return 0
+    print_status(course, status(course, assignment))
+    return 0
+
+
+def cmd_collect(course: Course, args) -> int:
+    assignment = course.assignment(args.assignment)
+    notebook = course.notebook(assignment, args.notebook)
+    result = collect(course, args.download, assignment, notebook, replace=args.replace)
+    for p in result.placed:
+        print(f"  {clean(p.student, 20):<20} {p.action:<9}<- {p.source}  [{p.reason}]")
+    for s in result.skipped:
+        print(f"  skipped {s.source}: {s.reason}", file=sys.stderr)
+    replaced = sum(p.action == "replaced" for p in result.placed)
+    moved = sum(p.action == "moved" for p in result.placed)
+    print(f"collected {len(result.placed)} submissions into {course.folder('submitted')}"
+          + (f" ({replaced} replacing older ones, now in {course.root / 'superseded'})" if replaced else "")
+          + (f" ({moved} moved from ids not on the roster)" if moved else "")
+          + f"; skipped {len(result.skipped)}")
+    if replaced or moved:
+        print("  run autograde again: the grades of replaced or moved submissions are the old ones")
+    return 0
+
+
+def cmd_autograde(course: Course, args) -> int:
+    from labkit.course.autograde import autograde
+
+    if args.no_sandbox:
+        from labkit.grading.nbgrader import SANDBOX_ENV
+
+        os.environ[SANDBOX_ENV] = "none"
+    assignment = course.assignment(args.assignment)
+    run = autograde(course, assignment, args.student, args.jobs, release=release)
+    bad = run.not_graded
+    print(f"autograded {len(run.reports) - len(bad)} of {len(run.reports)} submissions in {run.seconds:.1f} s")
+    for r in bad:
+        tries = f" (tried {r.attempts} times)" if r.attempts > 1 else ""
+        print(f"  NOT GRADED {r.student}{tries}: {r.cause}", file=sys.stderr)
+    print_status(course, status(course, assignment))
+    for note in run.notes:
+        print(f"WARNING: {note}")
+    flagged = {s: r.flags for s, r in run.reports.items() if r.flags}
+    if flagged:
+        print(f"check these submissions ({len(flagged)}): the notebook's own test output disagrees with the "
+              "grade (tampering, or results that change from run to run):")
+        for s, cells in sorted(flagged.items()):
+            print(f"  {s:<20} {', '.join(cells)}")
+    elif run.reports:
+        print("grades decided outside the students' kernels; every notebook's own test output agrees")
+    return 1 if bad else 0
+
+
+def cmd_status(course: Course, args) -> int:
+    print_status(course, status(course, course.assignment(args.assignment)))
+    return 0
+
+
+def cmd_export(course: Course, args) -> int:
+    assignment = course.assignment(args.assignment)
+    if args.lms == "canvas":
+        out = canvas_csv(course, assignment, args.to, args.column, args.percent)
+    elif args.lms == "moodle":
+        out = moodle_csv(course, assignment, args.to, args.column, args.percent)
+    else:
+        out = grades_csv(course, assignment, args.to, args.percent)
+    print(f"wrote {out.path}" + (f" (scores out of {number(out.maximum)})" if out.maximum is not None else ""))
+    for note in out.notes:
+        print(f"  note: {note}")
+    return 0
+
+
+def cmd_feedback(course: Course, args) -> int:
+    pages = feedback(course, course.assignment(args.assignment), args.student)
+    print(f"wrote {len(pages)} feedback pages under {course.folder('feedback')}")
+    return 0
+
+
+def cmd_formgrader(course: Course, args) -> int:
+    """Jupyter Lab in the course root with nbgrader's formgrader open (Ctrl-C stops it)."""
+    env = dict(os.environ, LABKIT_MODE="grading")
+    bindir = os.path.dirname(sys.executable)
+    env["PATH"] = os.pathsep.join([bindir, env.get("PATH", "")])
+    cmd = [sys.executable, "-m", "jupyter", "lab", f"--ServerApp.root_dir={course.root}",
+           "--LabApp.default_url=/formgrader"]
+    if args.port:
+        cmd.append(f"--ServerApp.port={args.port}")
+    if hasattr(os, "geteuid") and os.geteuid() == 0:  # a container's root user: Jupyter refuses otherwise
+        cmd.append("--allow-root")
+    print(f"formgrader of {course.root}: the URL printed below, page /formgrader (Ctrl-C to stop)", flush=True)
+    return subprocess.call(cmd, cwd=course.root, env=env)
+
+
+# --------------------------------------------------------------------------- the command line
+
+def _parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--course", default=argparse.SUPPRESS,
+                        help="course root (default: notebooks/ of this checkout)")
+    common.add_argument("--assignment", default=argparse.SUPPRESS,
+                        help="the assignment (default: the course's one graded assignment)")
+    parser = argparse.ArgumentParser(prog="python3 lab.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--course", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--assignment", default=None, help=argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name, func, help_):
+        p = sub.add_parser(name, parents=[common], help=help_, description=help_)
+        p.set_defaults(func=func)
+        return p
+
+    add("release", cmd_release, "source/ -> release/: the student version, recorded in the gradebook")
+    p = add("roster", cmd_roster, "import a class list (plain CSV, Canvas gradebook or Moodle export)")
+    p.add_argument("class_list", help="the class list CSV")
+    p = add("collect", cmd_collect, "an LMS download (zip or folder) -> submitted/")
+    p.add_argument("download", help="the LMS download: a zip, or the folder it was unzipped into")
+    p.add_argument("--notebook", default=None, help="the assignment's notebook (default: its only one)")
+    p.add_argument("--replace", action="store_true",
+                   help="let a notebook whose order cannot be known replace the collected one")
+    p = add("autograde", cmd_autograde, "grade every submission (protected), not graded ones with the cause")
+    p.add_argument("--student", action="append", help="only this student (repeatable)")
+    p.add_argument("--jobs", type=int, default=None, help="parallel workers (default: CPU cores)")
+    p.add_argument("--no-sandbox", action="store_true",
+                   help="without bubblewrap (grades are then not protected; the summary says so)")
+    add("status", cmd_status, "every student: submitted, late, missing, not graded; scores and penalties")
+    p = add("export", cmd_export, "grades.csv, or the LMS's grade-import shape")
+    p.add_argument("--lms", choices=["canvas", "moodle"], default=None, help="the LMS's import shape")
+    p.add_argument("--to", default=None, help="CSV path (default: <course>/grades[-LMS].csv)")
+    p.add_argument("--column", default=None, help="--lms: the grade column's title (default: from the settings)")
+    p.add_argument("--percent", action="store_true", help="scores as percent of the maximum")
+    p = add("feedback", cmd_feedback, "feedback pages for the graded students")
+    p.add_argument("--student", action="append", help="only this student (repeatable)")
+    p = add("formgrader", cmd_formgrader, "Jupyter Lab with nbgrader's formgrader")
+    p.add_argument("--port", type=int, default=None, help="the server's port")
+    return parser
+
+
+#: The command names (``lab.py`` forwards everything that is not its own to this package).
+COMMANDS = ("release", "roster", "collect", "autograde", "status", "export", "feedback", "formgrader")
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        course = Course(args.course)
+        return args.func(course, args)
+    except (FileNotFoundError, RuntimeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
