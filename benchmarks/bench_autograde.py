@@ -6,7 +6,7 @@ Builds a temporary copy of the course (``notebooks/nbgrader_config.py`` and
 ``source/lab2_problems``), generates the release, writes ``--n`` submissions made from
 it (cycling through the fixture variants of ``tests/fixtures/submissions``: the
 solution, a chatty solution, the blank release and the broken ones), and times
-``labkit.course.autograde`` over all of them: wall time, seconds per submission and
+``labkit.course.autograde.autograde`` over all of them: wall time, seconds per submission and
 submissions per minute. Each submission is a fresh kernel running the whole notebook
 (setup, the UR5e model load, three problems with visible and hidden tests).
 
@@ -38,7 +38,9 @@ sys.path.insert(0, str(REPO / "tests" / "fixtures" / "submissions"))
 
 import variants  # noqa: E402
 
-from labkit import course  # noqa: E402
+from labkit.course import Course, grades  # noqa: E402
+from labkit.course.autograde import autograde  # noqa: E402
+from labkit.course.commands import release  # noqa: E402
 
 ASSIGNMENT = "lab2_problems"
 
@@ -67,7 +69,8 @@ def main() -> int:
         shutil.rmtree(root / "submitted", ignore_errors=True)
         shutil.copytree(REPO / "notebooks" / "source" / ASSIGNMENT, root / "source" / ASSIGNMENT)
         t0 = time.perf_counter()
-        course.release(ASSIGNMENT, root)
+        course = Course(root)
+        release(course, ASSIGNMENT)
         t_release = time.perf_counter() - t0
 
         names = [n for n in variants.VARIANTS if args.with_loop or n != "infinite_loop"]
@@ -86,12 +89,13 @@ def main() -> int:
         for mode in ("bubblewrap",) + (() if args.no_compare else ("none",)):
             os.environ[SANDBOX_ENV] = mode
             t0 = time.perf_counter()
-            result = course.autograde(ASSIGNMENT, root, jobs=jobs, progress=True)
+            run = autograde(course, ASSIGNMENT, jobs=jobs, progress=True, release=release)
             walls[mode] = time.perf_counter() - t0
-            for sid, row in result.items():
+            table = grades.scores(course, ASSIGNMENT)
+            for sid, report in run.reports.items():
                 want = variants.VARIANTS[sid.rsplit("_", 1)[0]]["scores"]
-                got = {p: v[0] for p, v in row["problems"].items()}
-                if got != want or not row.get("ok"):
+                got = {p: v[0] for p, v in table[sid].problems.items()} if sid in table else None
+                if got != want or not report.graded:
                     wrong.append(f"[{mode}] {sid}: got {got}, expected {want}")
         os.environ.pop(SANDBOX_ENV, None)
         print()

@@ -526,7 +526,7 @@ def test_ur5e_forgot_kinematics(ur5e):
 def test_cell_timeout_leaves_room_above_a_test_cell():
     from traitlets.config.loader import PyFileConfigLoader
 
-    from labkit.course import default_course_root
+    from labkit.course import default_root as default_course_root
 
     cfg = PyFileConfigLoader("nbgrader_config.py", path=str(default_course_root())).load_config()
     # A test cell runs at most CHECK_BUDGET in the student's function, plus the reference.

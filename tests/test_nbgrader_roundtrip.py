@@ -26,7 +26,10 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from labkit import course
+from labkit.course import Course, exports, grades
+from labkit.course.autograde import autograde
+from labkit.course.commands import feedback, release
+from labkit.course.lms import collect
 from labkit.grading import sandbox
 
 REPO = Path(__file__).resolve().parents[1]
@@ -51,7 +54,7 @@ def course_copy(tmp_path_factory) -> Path:
     with open(root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
         fh.write(TEST_SETTINGS)
     shutil.copytree(COURSE / "source" / ASSIGNMENT, root / "source" / ASSIGNMENT)
-    course.release(ASSIGNMENT, root)
+    release(Course(root), ASSIGNMENT)
     return root
 
 
@@ -138,23 +141,25 @@ def test_round_trip(course_copy, tmp_path):
     shutil.copy(SOURCE, downloads / "source_notebook.ipynb")  # the instructor version itself
     (downloads / "truncated.ipynb").write_text("{", encoding="utf-8")
     shutil.rmtree(downloads / "_staging")
-    done, skipped = course.collect(downloads, ASSIGNMENT, root)
-    assert sorted(c.student for c in done) == sorted(ids + ["source_notebook"])
-    assert len(skipped) == 1 and "truncated.ipynb" in skipped[0]
+    course = Course(root)
+    got = collect(course, downloads, ASSIGNMENT, "problems")
+    assert sorted(p.student for p in got.placed) == sorted(ids + ["source_notebook"])
+    assert len(got.skipped) == 1 and "truncated.ipynb" in got.skipped[0].source
 
-    course.autograde(ASSIGNMENT, root, jobs=1, progress=False, students=["solution"])  # makes the secret
+    autograde(course, ASSIGNMENT, jobs=1, progress=False, students=["solution"])  # makes the secret
     before = _digest(root)
-    result = course.autograde(ASSIGNMENT, root, jobs=2, progress=False)
-    assert all(r["ok"] for r in result.values()), result
+    run = autograde(course, ASSIGNMENT, jobs=2, progress=False)
+    assert all(r.graded for r in run.reports.values()), run.reports
+    result = {s: {"flags": r.flags, "sandbox": r.sandbox} for s, r in run.reports.items()}
 
     # Scores, from the gradebook: each submission gets what its functions deserve.
-    table = course.scores(ASSIGNMENT, root)
+    table = grades.scores(course, ASSIGNMENT)
     specs = {**variants.VARIANTS, **variants.HOSTILE}
     expected = {name: spec["scores"] for name, spec in specs.items()}
     expected["source_notebook"] = {"p1": 10, "p2": 10, "p3": 10}
-    got = {s: {p: v[0] for p, v in row["problems"].items()} for s, row in table.items()}
+    got = {s: {p: v[0] for p, v in row.problems.items()} for s, row in table.items()}
     assert got == expected
-    assert all(row["max_score"] == 30 for row in table.values())
+    assert all(row.max_score == 30 for row in table.values())
 
     # Every attempt to forge is reported; honest submissions are not flagged.
     for name, spec in specs.items():
@@ -184,7 +189,7 @@ def test_round_trip(course_copy, tmp_path):
     assert _digest(root) == before
 
     # Feedback pages for two broken submissions: the message, the points, no hidden test code.
-    pages = course.feedback(ASSIGNMENT, root, students=["degrees", "wrong_sign"], progress=False)
+    pages = feedback(course, ASSIGNMENT, students=["degrees", "wrong_sign"], progress=False)
     assert len(pages) == 2
     html = {p.parts[-3]: p.read_text(encoding="utf-8") for p in pages}
     assert "converted from degrees to radians" in html["degrees"]
@@ -197,7 +202,7 @@ def test_round_trip(course_copy, tmp_path):
         assert "hidden_configs" not in page and "BEGIN HIDDEN TESTS" not in page
 
     # Export: one row per student, per-problem columns that add up.
-    path = course.export_grades(ASSIGNMENT, root)
+    path = exports.grades_csv(course, ASSIGNMENT).path
     with open(path, newline="") as fh:
         rows = {r["student_id"]: r for r in csv.DictReader(fh)}
     assert set(rows) == set(expected)

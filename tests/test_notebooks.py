@@ -14,7 +14,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from labkit import course
+from labkit.course import Course
+from labkit.course.commands import release
 from labkit.execute import SETUP_TAG, STRIP_TAG, source_notebooks
 from labkit.notebook import SETUP_CELL, colab_badge
 
@@ -48,7 +49,7 @@ def fresh_release(tmp_path_factory) -> Path:
     shutil.copy(COURSE / "nbgrader_config.py", root / "nbgrader_config.py")
     for assignment in sorted({p.parent.name for p in SOURCES}):
         shutil.copytree(COURSE / "source" / assignment, root / "source" / assignment)
-        course.release(assignment, root)
+        release(Course(root), assignment)
     return root / "release"
 
 

@@ -45,6 +45,7 @@ import re
 import stat
 import struct
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -205,13 +206,17 @@ def _members(src: Path, course: Course, skipped: list[Skipped]) -> tuple[list[Me
 
 
 def _read(member: Member, zf: zipfile.ZipFile | None, limit: int) -> bytes | None:
-    """At most ``limit`` bytes of ``member``; None when it holds more (a header that lied)."""
+    """At most ``limit`` bytes of ``member``; None when it holds more (a header that lied).
+    Raises ValueError naming the cause when the member cannot be read."""
     if zf is not None:
-        with zf.open(member.zip_info) as fh:
-            data = fh.read(limit + 1)
-    else:
-        with open(member.path, "rb") as fh:
-            data = fh.read(limit + 1)
+        try:
+            with zf.open(member.zip_info) as fh:
+                data = fh.read(limit + 1)
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError) as exc:
+            raise ValueError(f"unreadable in the zip ({type(exc).__name__}: {clean(exc, 120)})") from None
+        return None if len(data) > limit else data
+    with open(member.path, "rb") as fh:
+        data = fh.read(limit + 1)
     return None if len(data) > limit else data
 
 
@@ -278,7 +283,11 @@ def read_download(course: Course, src: Path, graded: set[str], names: LmsNames,
                 skipped.append(Skipped(m.shown, f"the download's notebooks pass c.LabCourse.max_download_mb = "
                                                 f"{s.max_download_mb:g}: not read"))
                 continue
-            data = _read(m, zf, member_limit)
+            try:
+                data = _read(m, zf, member_limit)
+            except ValueError as exc:
+                skipped.append(Skipped(m.shown, f"{exc}: not read"))
+                continue
             if data is None:
                 skipped.append(Skipped(m.shown, f"unpacks to more than c.LabCourse.max_notebook_mb = "
                                                 f"{s.max_notebook_mb:g} (its size in the zip was false): not read"))

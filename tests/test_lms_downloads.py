@@ -1,0 +1,277 @@
+"""LMS downloads as the platforms build them, and as a hostile student would.
+
+Canvas (``lib/content_zipper.rb``): ``<sortable name>_<LATE_><user id>_<attachment id>_<file>``,
+each zip entry stamped with the time the zip was made (rubyzip's default). Moodle
+(``mod/assign/classes/downloader.php``): ``<Full Name>_<participant id>_assignsubmission_file/<file>``
+(or ``..._file_<file>``), each entry stamped with the download's time (ZipStream's default).
+No kernel runs here: the course is the committed source notebook and the config.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import functools
+import json
+import shutil
+import struct
+import zipfile
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from labkit.course import Course, exports, grades, roster
+from labkit.course.autograde import diagnose
+from labkit.course.commands import main
+from labkit.course.lms import collect
+from labkit.course.text import clean, number
+
+REPO = Path(__file__).resolve().parents[1]
+ASSIGNMENT = "lab2_problems"
+SOURCE = REPO / "notebooks" / "source" / ASSIGNMENT / "problems.ipynb"
+DUE = "2026-12-01 23:00:00 UTC"
+
+
+@pytest.fixture
+def course(tmp_path) -> Course:
+    root = tmp_path / "course"
+    (root / "source").mkdir(parents=True)
+    shutil.copy(REPO / "notebooks" / "nbgrader_config.py", root / "nbgrader_config.py")
+    with open(root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+        fh.write(f"\nc.LabCourse.duedates = {{'{ASSIGNMENT}': '{DUE}'}}\n")
+    shutil.copytree(SOURCE.parent, root / "source" / ASSIGNMENT)
+    return Course(root)
+
+
+@functools.lru_cache(maxsize=None)
+def version(tag: str) -> str:
+    """A valid submission, told apart by ``tag`` (a markdown cell at the end)."""
+    nb = nbformat.read(SOURCE, as_version=4)
+    nb.cells.append(nbformat.v4.new_markdown_cell(f"version {tag}"))
+    return nbformat.writes(nb)
+
+
+def make_zip(path: Path, entries: dict[str, str | bytes], when: dt.datetime) -> Path:
+    """A zip whose every entry has the DOS time ``when``: how Canvas (rubyzip) and Moodle
+    (ZipStream) stamp a download's entries with the time the download is made."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in entries.items():
+            z.writestr(zipfile.ZipInfo(name, date_time=when.timetuple()[:6]), data, zipfile.ZIP_DEFLATED)
+    return path
+
+
+def write_roster(course: Course, tmp_path: Path, rows: list[list[str]]) -> None:
+    path = tmp_path / "class.csv"
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh).writerows([["id", "first_name", "last_name", "email", "lms_id"], *rows])
+    roster.import_roster(course, path)
+
+
+def text_of(course: Course, student: str) -> str:
+    return course.folder("submitted", student, ASSIGNMENT).joinpath("problems.ipynb").read_text()
+
+
+# --------------------------------------------------------------------------- which notebook is newer
+
+def test_moodle_a_later_download_wins_whatever_order_they_are_collected_in(course, tmp_path):
+    broken, fixed = version("broken"), version("fixed")
+    early = make_zip(tmp_path / "early.zip", {"Jane Doe_501_assignsubmission_file/problems.ipynb": broken},
+                     dt.datetime(2026, 12, 1, 20, 0, 6))
+    late = make_zip(tmp_path / "late.zip", {"Jane Doe_501_assignsubmission_file/problems.ipynb": fixed},
+                    dt.datetime(2026, 12, 1, 22, 59, 58))
+    collect(course, late, ASSIGNMENT, "problems")
+    got = collect(course, early, ASSIGNMENT, "problems")  # the older download, collected last
+    assert got.placed == [] and text_of(course, "501") == fixed
+    [skip] = got.skipped
+    assert "older than 501's collected notebook: from a download made 2026-12-01 20:00:06 UTC vs " \
+           "2026-12-01 22:59:58 UTC (the Moodle zip's entry times" in skip.reason
+    again = collect(course, late, ASSIGNMENT, "problems")
+    assert again.placed == [] and "the same notebook" in again.skipped[0].reason
+    # The other order: the later download replaces the earlier one and says why.
+    shutil.rmtree(course.root / "submitted")
+    course.file("collected.json").unlink()
+    collect(course, early, ASSIGNMENT, "problems")
+    got = collect(course, late, ASSIGNMENT, "problems")
+    assert [p.action for p in got.placed] == ["replaced"] and "from a download made" in got.placed[0].reason
+    assert text_of(course, "501") == fixed
+
+
+def test_trusted_file_times_are_the_zips_entry_times_and_the_unzipped_files_times(course, tmp_path):
+    with open(course.root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+        fh.write("\nc.LabCourse.trust_file_times = True\n")
+    course = Course(course.root)
+    when = dt.datetime(2026, 12, 1, 22, 30, 0)  # before the due date
+    z = make_zip(tmp_path / "mine.zip", {"ada.ipynb": version("a")}, when)
+    collect(course, z, ASSIGNMENT, "problems")
+    assert course.timestamp("ada", ASSIGNMENT) == when  # not the time it was unpacked
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(z) as zf:
+        zf.extractall(folder)
+    import os
+
+    os.utime(folder / "ada.ipynb", (when.replace(tzinfo=dt.timezone.utc).timestamp(),) * 2)  # as unzip restores it
+    shutil.rmtree(course.root / "submitted")
+    course.file("collected.json").unlink()
+    collect(course, folder, ASSIGNMENT, "problems")
+    assert course.timestamp("ada", ASSIGNMENT) == when
+
+
+def test_canvas_attachment_id_decides_and_an_old_zip_again_keeps_no_duplicate(course, tmp_path):
+    first, second = version("first upload"), version("second upload")
+    old = make_zip(tmp_path / "old.zip", {"doejane_12345_67890_problems.ipynb": first}, dt.datetime(2026, 12, 1, 22, 59))
+    new = make_zip(tmp_path / "new.zip", {"doejane_12345_67999_problems-1.ipynb": second},
+                   dt.datetime(2026, 12, 1, 22, 59))  # the same minute: the id decides
+    collect(course, new, ASSIGNMENT, "problems")
+    for _ in range(2):
+        got = collect(course, old, ASSIGNMENT, "problems")
+        assert got.placed == [] and text_of(course, "12345") == second
+        assert "Canvas attachment id 67890 vs 67999 (Canvas numbers uploads in order" in got.skipped[0].reason
+    kept = list((course.root / "superseded").rglob("problems.ipynb"))
+    assert [p.read_text() for p in kept] == [first]  # once, however often the old zip is collected
+
+
+def test_a_notebook_of_unknown_order_never_replaces_without_replace(course, tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "kim.ipynb").write_text(version("one"))
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "kim.ipynb").write_text(version("two"))
+    collect(course, tmp_path / "a", ASSIGNMENT, "problems")
+    got = collect(course, tmp_path / "b", ASSIGNMENT, "problems")
+    assert got.placed == [] and "cannot be known" in got.skipped[0].reason and "--replace" in got.skipped[0].reason
+    assert text_of(course, "kim") == version("one")
+    got = collect(course, tmp_path / "b", ASSIGNMENT, "problems", replace=True)
+    assert [p.action for p in got.placed] == ["replaced"] and "--replace" in got.placed[0].reason
+    assert text_of(course, "kim") == version("two")
+
+
+# --------------------------------------------------------------------------- the roster heals, ids kept
+
+def test_an_orphan_moves_to_its_student_once_the_roster_knows_the_id(course, tmp_path):
+    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", "12345"]])
+    z = make_zip(tmp_path / "dl.zip", {"doejane_12345_67890_problems.ipynb": version("jane"),
+                                       "lostsoul_48217_67891_problems.ipynb": version("lost")},
+                 dt.datetime(2026, 12, 2, 9, 0))
+    collect(course, z, ASSIGNMENT, "problems")
+    assert course.submitted_students(ASSIGNMENT) == ["48217", "s001"]
+    assert grades.status(course, ASSIGNMENT).strangers == ["48217"]
+    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", "12345"], ["s005", "Lou", "Soul", "l@x", "48217"]])
+    got = collect(course, z, ASSIGNMENT, "problems")
+    [moved] = [p for p in got.placed if p.action == "moved"]
+    assert moved.student == "s005" and "collected as '48217' (not on the roster then)" in moved.reason
+    assert course.submitted_students(ASSIGNMENT) == ["s001", "s005"]
+    assert not (course.root / "submitted" / "48217").exists()
+    assert text_of(course, "s005") == version("lost")
+    assert grades.status(course, ASSIGNMENT).strangers == []
+
+
+def test_canvas_ids_from_the_download_are_exported_and_the_column_has_the_assignment_id(course, tmp_path):
+    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", ""]])  # no Canvas id on the roster
+    collect(course, make_zip(tmp_path / "dl.zip", {"doejane_12345_67890_problems.ipynb": version("j")},
+                             dt.datetime(2026, 12, 2, 9, 0)), ASSIGNMENT, "problems")
+    out = exports.canvas_csv(course, ASSIGNMENT)
+    rows = list(csv.reader(open(out.path, newline="")))
+    assert rows[0][-1] == "Lab 2 problems" and rows[2][:3] == ["Doe, Jane", "12345", "s001"]
+    assert "canvas_assignment_ids" in out.notes[0]  # Canvas would make a new column: said
+    with open(course.root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+        fh.write(f"\nc.LabCourse.canvas_assignment_ids = {{'{ASSIGNMENT}': '4711'}}\n")
+    out = exports.canvas_csv(Course(course.root), ASSIGNMENT)
+    assert next(csv.reader(open(out.path, newline="")))[-1] == "Lab 2 problems (4711)"
+    assert not any("canvas_assignment_ids" in n for n in out.notes)
+
+
+# --------------------------------------------------------------------------- hostile downloads
+
+def test_an_archive_inside_a_submission_is_never_opened(course, tmp_path):
+    inner = tmp_path / "inner.zip"
+    make_zip(inner, {"roemax_12346_67001_problems.ipynb": version("forged")}, dt.datetime(2026, 12, 1))
+    z = make_zip(tmp_path / "dl.zip", {"roemax_12346_67000_problems.ipynb": version("max"),
+                                       "doejane_12345_67002_homework.zip": inner.read_bytes(),
+                                       "doejane_12345_67003_problems.ipynb": inner.read_bytes()},
+                 dt.datetime(2026, 12, 2))
+    got = collect(course, z, ASSIGNMENT, "problems")
+    assert {p.student for p in got.placed} == {"12346"} and text_of(course, "12346") == version("max")
+    reasons = {s.source.rsplit("/", 1)[-1]: s.reason for s in got.skipped}
+    assert "never opened" in reasons["doejane_12345_67002_homework.zip"]
+    assert "doejane (12345)" in reasons["doejane_12345_67002_homework.zip"]
+    assert "archive named like a notebook" in reasons["doejane_12345_67003_problems.ipynb"]
+
+
+def _patch_sizes(path: Path, name: str, size: int) -> None:
+    """Make the zip's headers claim ``size`` bytes for ``name`` (a header that lies)."""
+    data = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as z:
+        info = z.getinfo(name)
+    struct.pack_into("<I", data, info.header_offset + 22, size)  # local header: uncompressed size
+    i = data.find(b"PK\x01\x02")
+    while i != -1:
+        n = struct.unpack_from("<H", data, i + 28)[0]
+        if data[i + 46:i + 46 + n].decode() == name:
+            struct.pack_into("<I", data, i + 24, size)
+        i = data.find(b"PK\x01\x02", i + 4)
+    path.write_bytes(bytes(data))
+
+
+def test_sizes_are_checked_before_reading_and_reads_are_bounded(course, tmp_path):
+    big = json.dumps({"cells": [], "metadata": {}, "nbformat": 4, "nbformat_minor": 5, "pad": "0" * 30_000_000})
+    z = make_zip(tmp_path / "dl.zip", {"bomb_1_2_problems.ipynb": big, "liar_3_4_problems.ipynb": big,
+                                       "ok_5_6_problems.ipynb": version("ok")}, dt.datetime(2026, 12, 2))
+    assert z.stat().st_size < 200_000  # 30 MB each, deflated to a few kB
+    _patch_sizes(z, "liar_3_4_problems.ipynb", 1000)
+    got = collect(course, z, ASSIGNMENT, "problems")
+    reasons = {s.source.rsplit("/", 1)[-1]: s.reason for s in got.skipped}
+    assert "more than c.LabCourse.max_notebook_mb = 20" in reasons["bomb_1_2_problems.ipynb"]
+    assert "unreadable in the zip" in reasons["liar_3_4_problems.ipynb"]
+    assert [p.student for p in got.placed] == ["5"]
+
+
+def test_names_lose_their_terminal_escapes_and_a_bad_notebook_stops_nothing(course, tmp_path, capsys):
+    bad = nbformat.read(SOURCE, as_version=4)
+    bad_json = json.loads(nbformat.writes(bad))
+    bad_json["cells"] = ["import os", "print(1)"]  # cells that are strings
+    z = make_zip(tmp_path / "dl.zip", {
+        "evil\x1b[2J\x1b]0;owned\x07_7_8_problems.ipynb": version("evil"),
+        "broken_9_10_problems.ipynb": json.dumps(bad_json),
+        "fine_11_12_problems.ipynb": version("fine")}, dt.datetime(2026, 12, 2))
+    rc = main(["collect", str(z), "--course", str(course.root)])
+    out = capsys.readouterr()
+    assert rc == 0 and "\x1b" not in out.out + out.err and "\x07" not in out.out + out.err
+    assert "broken_9_10_problems.ipynb: not a valid notebook" in out.err
+    assert sorted(course.submitted_students(ASSIGNMENT)) == ["11", "7"]
+    assert clean("a\x1b[31mb\x00c\u202ed") == "a?b?c?d"
+
+
+# --------------------------------------------------------------------------- the command line, numbers
+
+def test_options_go_anywhere_and_the_status_header_names_the_assignment(course, tmp_path, capsys):
+    z = make_zip(tmp_path / "dl.zip", {"doejane_12345_67890_problems.ipynb": version("j")}, dt.datetime(2026, 12, 2))
+    assert main(["collect", "--course", str(course.root), str(z)]) == 0
+    assert main(["collect", str(z), "--course", str(course.root), "--assignment", ASSIGNMENT]) == 0
+    capsys.readouterr()
+    assert main(["status", "--course", str(course.root)]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert head.startswith(f"{ASSIGNMENT}: 1 submitted") and "None" not in head
+    assert main(["status", "--course", str(tmp_path)]) == 1  # not a course: an error, no traceback
+
+
+def test_one_number_format():
+    assert [number(x) for x in (27.0, 27.5, 27.333333, 2.0 / 3, -0.0, 0.004, None)] == \
+        ["27", "27.5", "27.33", "0.67", "0", "0", ""]
+
+
+def test_the_not_graded_causes_name_check_cell_and_what_to_do():
+    checksum = {"log": "[ERROR] There was an error processing assignment: x\n[ERROR] Traceback (most recent call "
+                       "last):\nRuntimeError: Inconsistent checksums for cell p1_visible\n[ERROR] Please see the "
+                       "the above traceback", "error": "NbGraderException: Please see the above traceback"}
+    cause, retry = diagnose(checksum)
+    assert "checksum mismatch" in cause and "p1_visible" in cause and not retry
+    dup, _ = diagnose({"log": "[WARNING] Cell with id 'p2_hidden' exists multiple times!\n[ERROR] Notebook failed "
+                              "to validate; the nbgrader metadata may be corrupted."})
+    assert "p2_hidden appears more than once" in dup
+    iopub, _ = diagnose({"log": "nbclient.exceptions.CellTimeoutError: Timeout waiting for IOPub output\nHere is "
+                                "a preview of the cell contents:\n-------------------\nplot_all(T)\n----"})
+    assert "IOPub timeout" in iopub and "plot_all(T)" in iopub
+    cause, retry = diagnose({"log": "RuntimeError: Kernel didn't respond in 60 seconds"})
+    assert retry and "machinery" in cause
+    cause, retry = diagnose({"log": "ValueError: bad things in cell 3", "error": "NbGraderException: see above"})
+    assert cause.startswith("ValueError: bad things in cell 3") and not retry
