@@ -27,7 +27,7 @@ import sys
 
 from labkit.course.course import Course
 from labkit.course.exports import canvas_csv, grades_csv, moodle_csv
-from labkit.course.grades import Status, status
+from labkit.course.grades import Status, status, write_penalties
 from labkit.course.late import LatePenalty
 from labkit.course.lms import collect
 from labkit.course.roster import ROSTER_FILE, import_roster
@@ -55,7 +55,11 @@ def release(course: Course, assignment: str):
 
 
 def feedback(course: Course, assignment: str, students=None, progress: bool = True):
-    """``nbgrader generate_feedback`` for every (or each given) graded student; returns the pages."""
+    """``nbgrader generate_feedback`` for every (or each given) graded student; returns the pages.
+
+    The late penalties are stored from the current scores first, so the page's
+    "Late submission penalty" line counts manual grades given since the last autograde.
+    """
     from tqdm.auto import tqdm
 
     st = status(course, assignment)
@@ -63,6 +67,7 @@ def feedback(course: Course, assignment: str, students=None, progress: bool = Tr
     todo = [s for s in graded if not students or s in set(students)]
     if not todo:
         raise RuntimeError(f"no graded submissions of {assignment}: run autograde first")
+    write_penalties(course, assignment, todo)
     api = course.api()
     pages = []
     for student in tqdm(todo, desc=f"feedback {assignment}", unit="student", disable=not progress):

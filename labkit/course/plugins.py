@@ -39,9 +39,13 @@ class LatePenaltyPlugin(LatePenalty, LateSubmissionPlugin):
         marked, known = False, True
         cd = _coursedir(self)
         if cd is not None and cd.assignment_id not in ("", "*"):
-            record = Ledger(Course(cd.root)).get(cd.assignment_id, student_id)
+            course = Course(cd.root)
+            record = Ledger(course).get(cd.assignment_id, student_id)
             if record is not None:
-                marked, known = record.late_mark, not record.late_unknown
+                # Unknown while timestamp.txt still holds the stand-in collect wrote.
+                marked = record.late_mark
+                known = not (record.late_unknown
+                             and course.timestamp(student_id, cd.assignment_id) == record.submitted)
         penalty = self.penalty(float(score or 0.0), Lateness(float(total_seconds_late), marked, known))
         return penalty or None
 
