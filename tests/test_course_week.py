@@ -252,7 +252,7 @@ def test_late_penalty_plugin_follows_the_config(root):
 # --------------------------------------------------------------------------- the week, graded
 
 @pytest.mark.slow
-def test_week_late_penalty_manual_grade_and_lms_exports(root, notebooks, tmp_path):
+def test_week_late_penalty_manual_grade_and_lms_exports(root, notebooks, tmp_path, capsys):
     roster.import_roster(root, _canvas_roster(tmp_path / "canvas_grades.csv"))
     download = _zip(tmp_path / "submissions.zip", {
         "doejane_12345_67890_problems.ipynb": notebooks["solution"],
@@ -324,3 +324,12 @@ def test_week_late_penalty_manual_grade_and_lms_exports(root, notebooks, tmp_pat
     assert moodle[0] == ["First name", "Last name", "ID number", "Email address", "Lab 2 problems"]
     assert moodle[2] == ["Max", "Roe", "s002", "", "70"] and moodle[3][-1] == "6.67"
     assert out.maximum == 100
+    # And `status` prints the same penalty and final score, with the policy.
+    from labkit.course.commands import main
+
+    assert main(["status", "--course", str(root.root)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"{ASSIGNMENT}: 4 on the roster: 3 submitted (1 late, 0 not graded), 1 missing")
+    s002 = next(line for line in lines if line.strip().startswith("s002"))
+    assert "late 2.5 d" in s002 and s002.split()[-2:] == ["-9", "21/30"], s002
+    assert any("late policy: 10 % per started day late after 15 min grace" in line for line in lines)

@@ -89,7 +89,7 @@ def test_a_second_graded_assignment_goes_through_the_course_commands(tmp_path):
         if cell.metadata.get("nbgrader", {}).get("solution"):
             cell.source = SOLUTION.replace("    ### BEGIN SOLUTION\n", "").replace("\n    ### END SOLUTION", "")
     nbformat.write(solved, downloads / "solved.ipynb")
-    out = _lab("collect", downloads, "--course", root)
+    out = _lab("collect", "--course", root, downloads)  # options anywhere after the command
     assert "collected 2" in out
 
     out = _lab("autograde", "--course", root)

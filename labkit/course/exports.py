@@ -52,7 +52,7 @@ def _state(row: StatusRow) -> str:
     if row.not_graded is not None:
         return f"not graded: {row.not_graded.cause}"
     if row.state == "late":
-        return f"late ({row.lateness.describe()})"
+        return f"late ({row.lateness.amount()})"
     return row.state
 
 
@@ -84,16 +84,17 @@ def grades_csv(course: Course, assignment: str, to=None, as_percent: bool = Fals
             w.writerow([r.student, assignment, ts, *(number(s.problems.get(p, (0.0, 0.0))[0]) for p in problems),
                         number(s.score), number(s.max_score), number(s.penalty), number(s.final),
                         *([number(percent(s.final, s.max_score))] if as_percent else []), _state(r)])
-    return Export(path, st.max_score, _notes(st, "grades.csv", as_percent))
+    return Export(path, st.max_score, _notes(st))
 
 
-def _notes(st: Status, what: str, as_percent: bool) -> list[str]:
+def _notes(st: Status, lms: bool = False) -> list[str]:
     notes = []
     ng = [r.student for r in st.rows if r.not_graded]
     if ng:
         notes.append(f"{len(ng)} not graded, left blank: {', '.join(ng)} (see `status`)")
     if st.strangers:
-        notes.append(f"not on the roster: {', '.join(st.strangers)}")
+        left = " (left out: the LMS knows only its own students)" if lms else ""
+        notes.append(f"not on the roster: {', '.join(st.strangers)}{left}")
     return notes
 
 
@@ -122,13 +123,13 @@ def canvas_csv(course: Course, assignment: str, to=None, column: str | None = No
         w = csv.writer(fh)
         w.writerow(["Student", "ID", "SIS User ID", "SIS Login ID", "Section", title])
         w.writerow(["    Points Possible", "", "", "", "", number(maximum)])
-        for r in st.rows:
+        for r in (r for r in st.rows if r.rostered):
             p = r.person
             name = ", ".join(x for x in (p.last_name, p.first_name) if x) or r.student
             rec = ledger.get(r.student)
             canvas_id = p.lms_id or (rec.lms_id if rec and rec.scheme == "canvas" and rec.lms_id.isdigit() else "")
             w.writerow([name, canvas_id, r.student, p.login, p.section, _value(r, as_percent)])
-    notes = _notes(st, "Canvas", as_percent)
+    notes = _notes(st, lms=True)
     if warning:
         notes.insert(0, warning)
     if maximum is not None:
@@ -147,10 +148,10 @@ def moodle_csv(course: Course, assignment: str, to=None, column: str | None = No
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["First name", "Last name", "ID number", "Email address", title])
-        for r in st.rows:
+        for r in (r for r in st.rows if r.rostered):
             p = r.person
             w.writerow([p.first_name, p.last_name, r.student, p.email, _value(r, as_percent)])
-    notes = _notes(st, "Moodle", as_percent)
+    notes = _notes(st, lms=True)
     if maximum is not None:
         notes.append(f"scores are out of {number(maximum)}: set the grade item's maximum grade in Moodle to "
                      f"{number(maximum)} (its default is 100" + (")" if as_percent else "; or export --percent)"))

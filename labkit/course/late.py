@@ -42,16 +42,22 @@ class Lateness:
     def late(self) -> bool:
         return self.seconds > 0 or self.marked
 
-    def describe(self) -> str:
-        """``"late 3 h"``, ``"late 2 d"``, ``"LATE (time unknown)"``, ``""`` when on time."""
+    def amount(self) -> str:
+        """``"<1 h"``, ``"3 h"``, ``"2.5 d"``, or ``"time unknown"``; ``""`` when on time."""
         if not self.late:
             return ""
         if not self.known:
-            return "LATE (time unknown)"
+            return "time unknown"
         hours = self.seconds / 3600
         if hours < 1:
-            return "late <1 h"
-        return f"late {hours:.0f} h" if hours < 48 else f"late {hours / 24:.0f} d"
+            return "<1 h"
+        return f"{hours:.0f} h" if hours < 48 else f"{hours / 24:.1f} d"
+
+    def describe(self) -> str:
+        """``"late 3 h"``, ``"late 2.5 d"``, ``"LATE (time unknown)"``, ``""`` when on time."""
+        if not self.late:
+            return ""
+        return "LATE (time unknown)" if not self.known else f"late {self.amount()}"
 
 
 class LatePenalty(Configurable):
