@@ -150,3 +150,13 @@ def test_status_and_export_do_not_import_nbgrader(tmp_path, command):
     assert "RC 0 HEAVY []" in out.stdout, out.stdout + out.stderr
     print(f"{' '.join(command)} on 30 submissions: {wall:.2f} s wall ({out.stdout.split('SECONDS')[-1].strip()} s "
           "in the command)")
+
+
+@pytest.mark.parametrize("text", ["2026-12-01 23:59:00 Europe/Berlin", "2026-12-01 23:59:00", "2026-12-01T10:00:00Z",
+                                  "2026-12-01 23:59:00 UTC", "2026-12-01 23:59:00 -0500", "2026-06-01 12:00:00 EST"])
+def test_due_dates_are_read_as_nbgrader_reads_them(text):
+    from nbgrader.utils import parse_utc as theirs
+
+    from labkit.course.text import parse_utc
+
+    assert parse_utc(text) == theirs(text)

@@ -119,7 +119,8 @@ def test_trusted_file_times_are_the_zips_entry_times_and_the_unzipped_files_time
 
 def test_canvas_attachment_id_decides_and_an_old_zip_again_keeps_no_duplicate(course, tmp_path):
     first, second = version("first upload"), version("second upload")
-    old = make_zip(tmp_path / "old.zip", {"doejane_12345_67890_problems.ipynb": first}, dt.datetime(2026, 12, 1, 22, 59))
+    old = make_zip(tmp_path / "old.zip", {"doejane_12345_67890_problems.ipynb": first},
+                   dt.datetime(2026, 12, 1, 22, 59))
     new = make_zip(tmp_path / "new.zip", {"doejane_12345_67999_problems-1.ipynb": second},
                    dt.datetime(2026, 12, 1, 22, 59))  # the same minute: the id decides
     collect(course, new, ASSIGNMENT, "problems")

@@ -26,7 +26,7 @@ from pathlib import Path
 from traitlets import Bool, Dict, Float, Int, Unicode
 from traitlets.config import Configurable
 
-from labkit.course.text import format_timestamp, parse_timestamp
+from labkit.course.text import format_timestamp, parse_timestamp, parse_utc
 
 __all__ = ["Course", "LabCourse", "default_root", "SETTINGS_ONLY_ENV", "CONFIG_FILE"]
 
@@ -244,14 +244,11 @@ class Course:
         text = self.settings.duedates.get(assignment)
         if not text:
             return None
-        ts = parse_timestamp(text)
-        if ts is None:
-            from dateutil.parser import parse  # what nbgrader's parse_utc uses
-
-            ts = parse(text)
-            if ts.tzinfo is not None:
-                ts = ts.astimezone(_dt.timezone.utc).replace(tzinfo=None)
-        return ts
+        try:
+            return parse_timestamp(text) or parse_utc(text)
+        except (ValueError, OverflowError):
+            raise ValueError(f"c.LabCourse.duedates[{assignment!r}] = {text!r} is not a date "
+                             "(e.g. '2026-12-01 23:59:00 Europe/Berlin')") from None
 
     # ------------------------------------------------------------------ nbgrader and its gradebook
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 import datetime as _dt
 import re
 
-__all__ = ["clean", "number", "percent", "format_timestamp", "parse_timestamp", "TIMESTAMP_FORMAT", "short_time"]
+__all__ = ["clean", "number", "percent", "format_timestamp", "parse_timestamp", "parse_utc", "short_time",
+           "TIMESTAMP_FORMAT"]
 
 #: nbgrader's timestamp.txt format (its exchange writes this; ``nbgrader.utils.parse_utc`` reads it).
 TIMESTAMP_FORMAT = "%Y-%m-%d %H:%M:%S.%f UTC"
@@ -68,6 +69,27 @@ def parse_timestamp(text: str) -> _dt.datetime | None:
         except ValueError:
             continue
     return None
+
+
+def parse_utc(text: str) -> _dt.datetime:
+    """``text`` (a date, a time and optionally a zone: ``2026-12-01 23:59:00 Europe/Berlin``)
+    as naive UTC, read exactly as ``nbgrader.utils.parse_utc`` reads it (without importing
+    nbgrader); ValueError when it is no date."""
+    import dateutil.parser
+    import dateutil.tz
+
+    parts = text.split(" ")
+    if len(parts) == 3:
+        try:
+            tz = int(parts[2])
+        except ValueError:
+            tz = dateutil.tz.gettz(parts[2])
+        ts = dateutil.parser.parse(" ".join(parts[:2] + ["TZ"]), tzinfos={"TZ": tz})
+    else:
+        ts = dateutil.parser.parse(text)
+    if ts.tzinfo is not None:
+        ts = (ts - ts.utcoffset()).replace(tzinfo=None)
+    return ts
 
 
 def short_time(ts: _dt.datetime | None) -> str:
