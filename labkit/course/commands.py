@@ -231,7 +231,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="course root (default: notebooks/ of this checkout)")
     common.add_argument("--assignment", default=argparse.SUPPRESS,
                         help="the assignment (default: the course's one graded assignment)")
-    parser = argparse.ArgumentParser(prog="python3 lab.py", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python3 lab.py", description="The instructor's commands of the course, around nbgrader.",
+        epilog="Every command takes --course DIR (default: notebooks/ of this checkout) and --assignment NAME "
+               "(default: the course's one graded assignment), anywhere after the command; "
+               "`python3 lab.py COMMAND --help` lists its own options. Workflow: docs/instructors.md.")
     parser.add_argument("--course", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--assignment", default=None, help=argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
