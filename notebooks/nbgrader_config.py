@@ -39,11 +39,14 @@ if not os.environ.get("LABKIT_COURSE_SETTINGS_ONLY"):
 
     configure(c)
 
-# Optional exercises of the task notebooks (worked derivations): released worked ("core", the
-# default), all as exercises ("all"), or a list of names; see labkit.exercises.
-import labkit.exercises  # noqa: E402
+    # Optional exercises of the task notebooks (worked derivations), a step of nbgrader's
+    # release: see labkit.exercises.
+    import labkit.exercises  # noqa: E402
 
-labkit.exercises.configure(c)
+    labkit.exercises.configure(c)
+
+# Which worked derivations the release hands out as exercises: "core" (the default: none, all
+# worked), "all", or a list of names (`python -m labkit.exercises notebooks/source/lab2` lists them).
 c.OptionalExercises.release = "core"
 
 # Discussion answers in the (ungraded) task notebooks are markdown cells whose model answer

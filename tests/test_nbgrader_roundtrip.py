@@ -162,7 +162,7 @@ def test_round_trip(course_copy, tmp_path):
     assert all(row.max_score == 30 for row in table.values())
 
     # Every submission has hidden configurations of its own (the reports hold a digest of them).
-    draws = {name: course.grading_reports(ASSIGNMENT, root, name)[0]["hidden_draw"] for name in specs}
+    draws = {name: grades.reports(course, ASSIGNMENT, name)[0]["hidden_draw"] for name in specs}
     assert len(set(draws.values())) == len(draws)
     # A cell that killed the kernel is marked, and the notebook graded without it.
     killed = nbformat.read(root / "autograded" / "self_kill" / ASSIGNMENT / "problems.ipynb", as_version=4)
