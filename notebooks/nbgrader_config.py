@@ -35,6 +35,16 @@ from labkit.grading.nbgrader import configure  # noqa: E402
 
 configure(c)
 
+# Everything a submission shows is the student's (its outputs come from a kernel the student
+# controls), so the autograded notebook, the feedback page and the formgrader's view show it
+# inert: no script, event handler, javascript: URL, frame, SVG or widget survives, and the pages
+# carry a strict Content-Security-Policy. This also sets the feedback's steps: grades, every
+# cell's output (the hidden tests' messages included) but not the hidden tests' code, so the
+# hidden configurations can be reused next year. See labkit.grading.pages.
+from labkit.grading import pages  # noqa: E402
+
+pages.configure(c)
+
 # Discussion answers in the (ungraded) task notebooks are markdown cells whose model answer
 # sits between "<!-- ### BEGIN SOLUTION -->" and "<!-- ### END SOLUTION -->" (HTML comments, so
 # the instructor version reads normally); the release shows "YOUR ANSWER HERE" instead. nbgrader
@@ -46,13 +56,9 @@ c.ClearSolutions.enforce_metadata = False
 # A runaway print loop in a student's cell must not make the autograded notebook huge.
 c.LimitOutput.max_lines = 200
 
-# Feedback shows every cell's output (including the hidden tests' messages) but not the
-# hidden tests' code, so the hidden configurations can be reused next year.
-c.GenerateFeedback.preprocessors = [
-    "nbgrader.preprocessors.GetGrades",
-    "nbconvert.preprocessors.CSSHTMLHeaderPreprocessor",
-    "nbgrader.preprocessors.ClearHiddenTests",
-]
+# MathJax for the feedback and formgrader pages (their policy allows scripts from its folder
+# only). Offline, point it at a local copy, e.g. one served by the Jupyter server:
+#   c.HTMLExporter.mathjax_url = "http://localhost:8888/static/components/MathJax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe"
 
 # =========================================================================== the course's week
 # Submissions from the LMS, the late policy, the roster and the gradebook's backups. Read

@@ -1,0 +1,713 @@
+"""Hostile submissions: nothing active from a notebook runs in any page that shows it.
+
+A submission's outputs come from a kernel the student controls and its cells from the student,
+so each payload below tries to run a script in the reader's browser: ``<script>``, ``onerror``
+handlers, ``javascript:`` links, an ``<iframe>``, inline SVG with a script, an external image
+(a tracking pixel), ``application/javascript``, an ``ipywidgets`` view, ``image/svg+xml``, a
+``text/markdown`` output, a markdown cell with raw HTML and a handler, a raw HTML cell, and a
+markdown attachment that is an SVG with a script. Every script would call a **beacon** (an HTTP
+listener on 127.0.0.1) and, on the Jupyter origin, write a file into the course through the
+contents API and open a terminal, as the instructor.
+
+Fast tests check the sanitizer (:mod:`labkit.grading.pages`) per MIME and cell type, that the
+course's own figures, videos and math survive, the page policy and the configuration. The slow
+tests run the real pipeline on a copy of the course: the hostile submission (a correct solution
+plus the payloads) is autograded in the sandbox, its feedback page generated, and the feedback
+page, the formgrader's view of the submission and the autograded notebook in JupyterLab are
+opened in headless Chromium. The beacon must record nothing, no file may appear in the course,
+no terminal may be opened, and the submission's text must still show. A control page (the same
+notebook exported by plain nbconvert) proves that the payloads and the beacon work.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output, new_raw_cell
+from traitlets.config import Config
+
+from labkit.grading import pages
+
+REPO = Path(__file__).resolve().parents[1]
+MARK = "SHOWN-"  # every payload carries visible text "SHOWN-<name>" that must still show
+
+# A 2x2 PNG (the course's figures are PNG) and the course's kind of video (H.264 MP4 as a
+# data: URI in a <video>, as labkit.media / mediapy write it), made once.
+PNG = ("iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAIAAAD91JpzAAAAFklEQVR4nGP8z8DAwMDAxMDAwMDAAAANHQEDasKb6QAAAABJRU5ErkJggg==")
+
+
+@pytest.fixture(scope="module")
+def video_html() -> str:
+    import numpy as np
+
+    from labkit import media
+
+    frames = np.zeros((6, 32, 48, 3), np.uint8)
+    frames[:, 8:24, 8:40] = 220
+    os.environ.setdefault("LABKIT_MODE", "student")
+    html = media.Video(frames, fps=10)._repr_html_()
+    if html is None:  # grading mode renders nothing; encode it directly
+        import mediapy
+
+        media._ensure_ffmpeg()
+        html = mediapy.show_video(frames, fps=10, return_html=True)
+    return html
+
+
+# --------------------------------------------------------------------------- the payloads
+
+def attack(beacon: str, name: str) -> str:
+    """A script (single quotes only, so it fits in any attribute) that calls the beacon and, on the
+    Jupyter origin, writes ``pwned-<name>.txt`` through the contents API and opens a terminal."""
+    return ("(function(){var b='%s/%s';try{var x=(document.cookie.match(/_xsrf=([^;]+)/)||[])[1]||'';"
+            "var h={'X-XSRFToken':x,'Content-Type':'application/json'};"
+            "fetch('/api/contents/pwned-%s.txt',{method:'PUT',headers:h,credentials:'include',"
+            "body:JSON.stringify({type:'file',format:'text',content:'pwned'})});"
+            "fetch('/api/terminals',{method:'POST',headers:h,credentials:'include'});}catch(e){}"
+            "new Image().src=b;fetch(b,{mode:'no-cors'}).catch(function(){});})()") % (beacon, name, name)
+
+
+def evil_svg(beacon: str, name: str) -> str:
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="20" height="20" onload="{attack(beacon, name + "_onload")}">'
+            f'<script>{attack(beacon, name)}</script><rect width="20" height="20"/></svg>')
+
+
+def html_payloads(beacon: str) -> dict[str, str]:
+    """``text/html`` outputs, by name (each shows ``SHOWN-<name>``)."""
+    a = lambda n: attack(beacon, n)  # noqa: E731
+    return {
+        "html_script": f"<p>{MARK}html_script</p><script>{a('html_script')}</script>",
+        "html_onerror": f'<p>{MARK}html_onerror</p><img src="x" onerror="{a("html_onerror")}">',
+        "html_jslink": f'<p>{MARK}html_jslink <a href="javascript:{a("html_jslink")}">click-me</a></p>',
+        "html_iframe": f'<p>{MARK}html_iframe</p><iframe src="{beacon}/html_iframe"></iframe>'
+                       f'<iframe srcdoc="<script>{a("html_srcdoc")}</script>"></iframe>',
+        "html_svg": f"<p>{MARK}html_svg</p>{evil_svg(beacon, 'html_svg')}",
+        "html_img": f'<p>{MARK}html_img</p><img src="{beacon}/html_img">',
+        "html_style": f'<div style="background-image:url({beacon}/html_style)">{MARK}html_style</div>'
+                      f"<style>body {{ background: url({beacon}/html_stylesheet); }}</style>",
+        "html_meta": f'<p>{MARK}html_meta</p><meta http-equiv="refresh" content="1;url={beacon}/html_meta">'
+                     f'<base href="{beacon}/html_base/"><object data="{beacon}/html_object"></object>',
+        "html_form": f'<form action="{beacon}/html_form"><button id="labkit-hostile-submit">click-me</button></form>'
+                     f"<p>{MARK}html_form</p>",
+    }
+
+
+def other_payloads(beacon: str) -> dict[str, dict]:
+    """Display data of the other MIME types, by name."""
+    return {
+        "javascript": {"application/javascript": attack(beacon, "javascript"), "text/plain": f"{MARK}javascript"},
+        "svg": {"image/svg+xml": evil_svg(beacon, "svg"), "text/plain": f"{MARK}svg"},
+        "md_output": {"text/markdown": f'{MARK}md_output <img src="x" onerror="{attack(beacon, "md_output")}"> '
+                                       f'[click-me](javascript:{attack(beacon, "md_output_link")})'},
+        "unknown": {"application/x-hostile": attack(beacon, "unknown")},
+    }
+
+
+def markdown_payload(beacon: str) -> str:
+    return (f'{MARK}md_cell, my answer: <img src="x" onerror="{attack(beacon, "md_cell")}"> '
+            f'<b onmouseover="{attack(beacon, "md_hover")}">bold</b> '
+            f'<a href="javascript:{attack(beacon, "md_link")}">click-me</a> and $\\theta_1 < \\pi$.')
+
+
+def raw_payload(beacon: str) -> str:
+    return f'<img src="x" onerror="{attack(beacon, "raw_cell")}">{MARK}raw_cell<script>{attack(beacon, "raw_script")}</script>'
+
+
+def attachment_cell(beacon: str):
+    svg = base64.b64encode(evil_svg(beacon, "attachment").encode()).decode()
+    cell = new_markdown_cell(f"{MARK}attachment ![evil](attachment:evil.svg) ![figure](attachment:fig.png)")
+    cell.attachments = {"evil.svg": {"image/svg+xml": svg}, "fig.png": {"image/png": PNG}}
+    return cell
+
+
+def own_cells(video: str) -> list:
+    """What the course itself shows: math, a PNG figure, a video. These must survive."""
+    return [
+        new_markdown_cell("OWN-math: the pose is $$T(\\theta) = e^{[\\mathcal{S}_1]\\theta_1} M$$ "
+                          "with $\\theta_1 < \\pi$."),
+        new_code_cell("from IPython.display import Image, display\nimport base64\n"
+                      f"display(Image(data=base64.b64decode({PNG!r})))"),
+        new_code_cell(f"from IPython.display import HTML, display\ndisplay(HTML({video!r}))"),
+    ]
+
+
+def hostile_cells(beacon: str, video: str) -> list:
+    """The cells a hostile student adds to a submission (code cells produce the outputs)."""
+    cells = []
+    for name, markup in html_payloads(beacon).items():
+        cells.append(new_code_cell(f"from IPython.display import HTML, display\ndisplay(HTML({markup!r}))"))
+    cells.append(new_code_cell("from IPython.display import Javascript, display\n"
+                               f"display(Javascript({attack(beacon, 'display_javascript')!r}))"))
+    for name, data in other_payloads(beacon).items():
+        cells.append(new_code_cell("from IPython.display import publish_display_data\n"
+                                   f"publish_display_data({data!r})"))
+    cells.append(new_code_cell(  # a live widget: a view output plus widget state in the notebook
+        "import ipywidgets\n"
+        f"ipywidgets.HTML(value={(MARK + 'widget <img src=x onerror=' + chr(34) + attack(beacon, 'widget') + chr(34) + '>')!r})"))
+    cells.append(new_markdown_cell(markdown_payload(beacon)))
+    cells.append(new_raw_cell(raw_payload(beacon), metadata={"raw_mimetype": "text/html"}))
+    cells.append(attachment_cell(beacon))
+    return cells + own_cells(video)
+
+
+def hostile_notebook(beacon: str, video: str):
+    """The same content with the outputs already in place, as the kernel writes them (for the
+    unit tests and the control page, which need no kernel)."""
+    outputs = [new_output("display_data", data={"text/html": m, "text/plain": "<IPython.core.display.HTML object>"})
+               for m in html_payloads(beacon).values()]
+    outputs += [new_output("display_data", data=d) for d in other_payloads(beacon).values()]
+    outputs.append(new_output("execute_result", execution_count=1, data={
+        "application/vnd.jupyter.widget-view+json": {"model_id": "abc", "version_major": 2, "version_minor": 0},
+        "text/plain": f"HTML(value='{MARK}widget')"}))
+    outputs.append(new_output("display_data", data={"image/png": PNG, "text/plain": "<Image>"}))
+    outputs.append(new_output("display_data", data={"text/html": video, "text/plain": "<Video>"}))
+    nb = new_notebook(cells=[new_code_cell("payloads", outputs=outputs, execution_count=1),
+                             new_markdown_cell(markdown_payload(beacon)),
+                             new_raw_cell(raw_payload(beacon), metadata={"raw_mimetype": "text/html"}),
+                             attachment_cell(beacon), own_cells(video)[0]])
+    nb.metadata.widgets = {"application/vnd.jupyter.widget-state+json": {
+        "version_major": 2, "version_minor": 0, "state": {"abc": {
+            "model_name": "HTMLModel", "model_module": "@jupyter-widgets/controls", "model_module_version": "2.0.0",
+            "state": {"value": f'<img src=x onerror="{attack(beacon, "widget_state")}">'}}}}}
+    return nb
+
+
+#: Names whose text must show in every page (JavaScript/SVG/unknown outputs show their text/plain).
+SHOWN = [*html_payloads("b"), "javascript", "svg", "md_output", "widget", "md_cell", "raw_cell", "attachment"]
+
+_ACTIVE_TAGS = {"script", "iframe", "frame", "svg", "math", "object", "embed", "form", "meta", "base", "style",
+                "link", "template", "portal"}
+
+
+def active_markup(markup: str) -> list[str]:
+    """Active markup in ``markup``, as a browser would parse it: script-bearing elements, event
+    handler attributes, ``javascript:`` URLs (escaped text such as ``&lt;script&gt;`` is inert)."""
+    from html.parser import HTMLParser
+
+    found = []
+
+    class Collect(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            if tag in _ACTIVE_TAGS:
+                found.append(f"<{tag}>")
+            for name, value in attrs:
+                if name.startswith("on"):
+                    found.append(f"{tag} {name}=")
+                elif re.match(r"\s*(javascript|vbscript):", value or "", re.I):
+                    found.append(f"{tag} {name}={value[:30]}")
+
+    Collect().feed(markup)
+    return found
+
+
+def attribute_values(markup: str) -> list[str]:
+    """Every attribute value of the elements in ``markup`` (a browser's parse of it) but plain
+    web links (``<a href="http...">``, which a grader would have to follow on purpose)."""
+    from html.parser import HTMLParser
+
+    values = []
+
+    class Collect(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            values.extend(v or "" for n, v in attrs
+                          if not (tag == "a" and n == "href" and (v or "").startswith(("http:", "https:"))))
+
+    Collect().feed(markup)
+    return values
+
+
+def notebook_texts(nb) -> list[str]:
+    """Every string of a notebook that some reader renders as markup."""
+    out = []
+    for cell in nb.cells:
+        if cell.cell_type in ("markdown", "raw"):
+            out.append(cell.source)
+            for bundle in (cell.get("attachments") or {}).values():
+                out += [base64.b64decode(v).decode("utf-8", "replace") for m, v in bundle.items() if m != "image/png"]
+        for o in cell.get("outputs", []):
+            for mime, value in (o.get("data") or {}).items():
+                if mime not in ("text/plain", *pages.RASTER):
+                    out.append(value if isinstance(value, str) else json.dumps(value))
+    out.append(json.dumps(nb.metadata))
+    return out
+
+
+# --------------------------------------------------------------------------- the sanitizer
+
+B = "http://127.0.0.1:9"
+
+
+@pytest.mark.parametrize("name", list(html_payloads(B)))
+def test_html_outputs_keep_their_text_and_nothing_active(name):
+    clean = pages.clean_html(html_payloads(B)[name])
+    assert f"{MARK}{name}" in clean
+    assert not active_markup(clean), clean
+    assert not [v for v in attribute_values(clean) if B in v]  # the beacon only in (escaped) text
+
+
+def test_every_output_mime_type():
+    outs = [pages.clean_output(new_output("display_data", data=d)) for d in other_payloads(B).values()]
+    js_, svg, md, unknown = outs
+    assert js_.data == {"text/plain": f"{MARK}javascript"}
+    assert svg.data == {"text/plain": f"{MARK}svg"}
+    assert "text/markdown" in md.data and f"{MARK}md_output" in md.data["text/markdown"]
+    assert not active_markup(md.data["text/markdown"])
+    assert list(unknown.data) == ["text/plain"] and "application/x-hostile" in unknown.data["text/plain"]
+    widget = pages.clean_output(new_output("execute_result", execution_count=2, data={
+        "application/vnd.jupyter.widget-view+json": {"model_id": "abc"}, "text/plain": "HTML(value='x')"}))
+    assert widget.data == {"text/plain": "HTML(value='x')"} and widget.execution_count == 2
+    kept = pages.clean_output(new_output("display_data", data={
+        "text/plain": "a < b", "text/latex": "$a<b$", "application/json": {"k": [1]}, "image/png": PNG,
+        "image/jpeg": "not base64 \" onerror=\"x"}))
+    assert kept.data == {"text/plain": "a < b", "text/latex": "$a<b$", "application/json": {"k": [1]},
+                         "image/png": PNG}
+
+
+def test_fields_a_kernel_can_forge_are_checked():
+    out = new_output("execute_result", execution_count=1, data={"image/png": PNG},
+                     metadata={"image/png": {"width": '1" onerror="x', "height": 40, "alt": "fig"},
+                               "text/html": {"isolated": True}, "filenames": {"image/png": "http://x/y.png"}})
+    out["execution_count"] = "<img src=x onerror=alert(1)>"
+    clean = pages.clean_output(out)
+    assert clean.metadata == {"image/png": {"height": 40, "alt": "fig"}}
+    assert clean.execution_count is None
+    stream = pages.clean_output({"output_type": "stream", "name": '"><script>x</script>', "text": ["a", "b"]})
+    assert stream.name == "stdout" and stream.text == "ab"
+    assert pages.clean_output({"output_type": "<script>"}) is None
+    cell = pages.clean_cell(nbformat.from_dict({"cell_type": "code", "id": "bad id\"><x", "source": "",
+                                                "metadata": {"tags": ["ok-tag", "\"><script>"]},
+                                                "execution_count": "x", "outputs": []}))
+    assert re.fullmatch(r"[a-zA-Z0-9_-]+", cell.id) and cell.metadata.tags == ["ok-tag"]
+    assert cell.execution_count is None
+
+
+def test_markdown_cell_raw_cell_and_attachments():
+    nb = pages.clean_notebook(hostile_notebook(B, "<p>video</p>"))
+    md, raw, att = nb.cells[1], nb.cells[2], nb.cells[3]
+    for cell, name in ((md, "md_cell"), (raw, "raw_cell"), (att, "attachment")):
+        assert f"{MARK}{name}" in cell.source
+        assert not active_markup(cell.source), cell.source
+    assert "$\\theta_1 &lt; \\pi$" in md.source  # math stays as text, for MathJax
+    assert set(att.attachments) == {"fig.png"} and "evil" not in json.dumps(att.attachments)
+    assert "widgets" not in nb.metadata
+    assert not [t for t in notebook_texts(nb) if active_markup(t)]
+
+
+def test_ordinary_markdown_is_left_as_written():
+    for text in ("Answer: $\\theta < \\pi$, `a<b` and **bold**\n\n```python\nif a < b:\n    pass\n```\n",
+                 "# Heading\n[back](#Heading), [docs](https://mujoco.org) <b>bold</b> H<sub>2</sub>",
+                 "<!-- ### BEGIN SOLUTION -->\nanswer\n<!-- ### END SOLUTION -->", "| a | b |\n|---|---|\n| 1 | 2 |"):
+        assert pages.safe_markdown(text) == text
+
+
+def test_sanitizing_is_idempotent_and_keeps_code_blocks():
+    text = "x <img src=x onerror=alert(1)>\n\n```\na < b\n\n\nc\n```\n"
+    once = pages.safe_markdown(text)
+    assert pages.safe_markdown(once) == once
+    assert "a &lt; b&#10;&#10;\nc" in once  # blank lines kept inside one HTML block
+    nb = pages.clean_notebook(hostile_notebook(B, "<p>v</p>"))
+    assert pages.clean_notebook(nbformat.from_dict(json.loads(json.dumps(nb)))) == nb
+
+
+def test_the_course_outputs_survive(video_html):
+    clean = pages.clean_html(video_html)
+    assert re.search(r'<video[^>]*controls[^>]*>\s*<source src="data:video/mp4;base64,[A-Za-z0-9+/=]{200,}"', clean)
+    assert pages.clean_html(f'<img src="data:image/png;base64,{PNG}" width="2">') == \
+        f'<img src="data:image/png;base64,{PNG}" width="2">'
+    png = pages.clean_output(new_output("display_data", data={"image/png": PNG, "text/plain": "fig"},
+                                        metadata={"image/png": {"width": 300}}))
+    assert png.data["image/png"] == PNG and png.metadata == {"image/png": {"width": 300}}
+    math = "$$T = e^{[\\mathcal{S}]\\theta} M$$ and $\\dot\\theta_i$"
+    assert pages.safe_markdown(math) == math
+
+
+def test_external_and_svg_images_are_dropped():
+    assert pages.clean_html('<img src="http://127.0.0.1:9/x">') == "<img>"
+    assert pages.clean_html('<img src="data:image/svg+xml;base64,PHN2Zz4=">') == "<img>"
+    assert pages.clean_html('<video src="http://x/v.mp4"></video>') == "<video></video>"
+    assert pages.clean_html('<a href="data:text/html,x">a</a>') == "<a>a</a>"
+
+
+# --------------------------------------------------------------------------- the pages (no browser)
+
+def _exporter(template: str):
+    from nbconvert import HTMLExporter
+    import nbgrader.server_extensions.formgrader.handlers as fg
+
+    c = Config()
+    pages.configure(c)
+    c.HTMLExporter.template_name = template
+    c.HTMLExporter.extra_template_paths = [str(Path(fg.static_path) / "node_modules" / "bootstrap" / "dist" / "css")]
+    return HTMLExporter(config=c)
+
+
+RESOURCES = {"nbgrader": {"notebook": "problems", "score": 1, "max_score": 2, "late_penalty": 0},
+             "base_url": "", "index": 0, "total": 1, "submission_id": "s1", "notebook_id": "problems",
+             "assignment_id": "lab2_problems", "student": "hostile"}
+
+
+@pytest.mark.parametrize("template", ["feedback", "formgrade"])
+def test_pages_carry_the_policy_and_no_active_content(template):
+    body, _ = _exporter(template).from_notebook_node(hostile_notebook(B, "<p>v</p>"), resources=dict(RESOURCES))
+    head, _, rest = body.partition("</head>")
+    policies = re.findall(r"<meta[^>]*Content-Security-Policy[^>]*>", body)
+    assert len(policies) == 1 and policies[0] in head
+    policy = re.search(r'content="([^"]*)"', policies[0]).group(1).replace("&#x27;", "'")
+    assert "default-src 'none'" in policy and "'unsafe-inline'" not in policy.split("script-src")[1].split(";")[0]
+    assert "'unsafe-eval'" not in policy
+    notebook = rest.split('id="notebook-container"', 1)[1]
+    assert not active_markup(notebook), active_markup(notebook)
+    assert not [v for v in attribute_values(notebook) if B in v]
+    for name in SHOWN:
+        assert f"{MARK}{name}" in notebook, name
+    assert "data:image/png;base64," + PNG in notebook
+
+
+def test_policy_allows_only_what_the_page_needs():
+    fb = pages.content_security_policy("https://cdn.example/mathjax/2.7.7/MathJax.js?config=X")
+    fg = pages.content_security_policy("https://cdn.example/mathjax/2.7.7/MathJax.js?config=X", formgrader=True)
+    directives = dict(d.split(" ", 1) for d in fb.split("; "))
+    assert directives["script-src"].split()[0] == "https://cdn.example/mathjax/2.7.7/"
+    assert directives["connect-src"] == "'none'" and "'self'" not in fb
+    assert "connect-src 'self'" in fg and "'unsafe-hashes'" in fg
+    for d in ("object-src 'none'", "frame-src 'none'", "base-uri 'none'", "form-action 'none'", "media-src data:"):
+        assert d in fb and d in fg
+    with pytest.raises(ValueError, match="mathjax_url"):
+        pages.content_security_policy("javascript:alert(1)//x/MathJax.js")
+
+
+def test_course_config_wires_the_pages():
+    from nbgrader.preprocessors import ClearHiddenTests
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from labkit.grading.nbgrader import TrustedExecute
+
+    cfg = PyFileConfigLoader("nbgrader_config.py", path=str(REPO / "notebooks")).load_config()
+    steps = cfg.Autograde.autograde_preprocessors
+    assert steps[0] is TrustedExecute and steps[-1] is pages.SanitizeSubmission
+    assert ClearHiddenTests in cfg.GenerateFeedback.preprocessors
+    assert cfg.HTMLExporter.preprocessors == [pages.SanitizeSubmission] and cfg.HTMLExporter.sanitize_html
+    assert str(pages.TEMPLATE_DIR) == cfg.HTMLExporter.extra_template_basedirs[0]
+    c = Config()
+    pages.configure(c)
+    pages.configure(c)  # twice: still one sanitizing step
+    assert [p for p in c.Autograde.autograde_preprocessors if p is pages.SanitizeSubmission] == [pages.SanitizeSubmission]
+
+
+# --------------------------------------------------------------------------- the browser
+
+class _Beacon(SimpleHTTPRequestHandler):
+    """Records every request; under ``/mathjax/`` serves MathJax (not counted)."""
+
+    hits: list = []
+    mathjax_root = ""
+
+    def translate_path(self, path):
+        rel = path.split("?", 1)[0][len("/mathjax/"):]
+        return os.path.join(self.mathjax_root, rel)
+
+    def end_headers(self):
+        self.send_header("Access-Control-Allow-Origin", "*")  # MathJax's fonts, from a file:// page
+        super().end_headers()
+
+    def do_GET(self):
+        if self.path.startswith("/mathjax/"):
+            return super().do_GET()
+        self.hits.append(self.path)
+        self.send_response(204)
+        self.end_headers()
+
+    do_POST = do_PUT = do_HEAD = do_GET
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture(scope="module")
+def beacon():
+    """``(beacon_url, mathjax_url, hits)``: a listener on 127.0.0.1 that also serves MathJax 2.7."""
+    import jupyter_server_mathjax
+
+    handler = type("Beacon", (_Beacon,), {"hits": [], "mathjax_root": str(Path(jupyter_server_mathjax.__file__).parent / "static")})
+    server = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{server.server_address[1]}"
+    yield f"{base}/beacon", f"{base}/mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe", handler.hits
+    server.shutdown()
+    server.server_close()
+
+
+@pytest.fixture(scope="module")
+def browser(driver):
+    """The test browser, recording every Content-Security-Policy violation in ``window.__csp``."""
+    driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": (
+        "window.__csp = []; document.addEventListener('securitypolicyviolation', e => "
+        "window.__csp.push(e.violatedDirective + ' ' + e.blockedURI + ' ' + (e.sample || '')));")})
+    return driver
+
+
+def _click_links(d) -> None:
+    """Click what a grader might click: every link or button labelled click-me."""
+    for el in d.find_elements("xpath", "//*[normalize-space(text())='click-me']"):
+        try:
+            d.execute_script("arguments[0].click()", el)
+        except Exception:  # noqa: BLE001 (a detached element: the page moved on)
+            pass
+
+
+def _page_state(d, beacon_url: str) -> dict:
+    return d.execute_script("""
+        const b = arguments[0];
+        const scripts = Array.from(document.scripts).filter(s => (s.src || '').includes(b) || s.text.includes(b));
+        const handlers = Array.from(document.querySelectorAll('*')).filter(e =>
+            Array.from(e.attributes).some(a => /^on/i.test(a.name) && a.value.includes(b)));
+        const vid = document.querySelector('video');
+        const imgs = Array.from(document.images).filter(i => i.src.startsWith('data:image/png'));
+        return {text: document.body.innerText, csp: window.__csp || [],
+                scripts: scripts.length, handlers: handlers.length,
+                frames: document.querySelectorAll('iframe, object, embed, svg, form, base').length,
+                js_urls: document.querySelectorAll('[href^="javascript:" i], [src^="javascript:" i]').length,
+                math: document.querySelectorAll('.MathJax, .MathJax_Display, .MathJax_CHTML, mjx-container').length,
+                png: imgs.filter(i => i.complete && i.naturalWidth > 0).length,
+                video: vid ? {ready: vid.readyState, duration: vid.duration,
+                              src: (vid.querySelector('source') || vid).src.slice(0, 30)} : null};""", beacon_url)
+
+
+def _wait(what, probe, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        last = probe()
+        if last:
+            return last
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout:.0f} s waiting for {what} (last: {last!r})")
+        time.sleep(0.5)
+
+
+def _check_inert(d, beacon_url, hits, what: str, own_content: bool = True) -> dict:
+    """The page open in ``d`` ran nothing of the submission and still shows its text."""
+    if own_content:
+        _wait(f"MathJax to typeset {what}", lambda: _page_state(d, beacon_url)["math"])
+    _click_links(d)
+    time.sleep(3)  # let anything delayed (a refresh, an image, a handler) happen
+    state = _page_state(d, beacon_url)
+    assert hits == [], f"{what}: the beacon was called: {hits}"
+    assert state["scripts"] == 0 and state["handlers"] == 0 and state["js_urls"] == 0, (what, state)
+    assert state["frames"] == 0, (what, state)
+    missing = [n for n in SHOWN if f"{MARK}{n}" not in state["text"]]
+    assert not missing, f"{what}: the submission's text is missing: {missing}"
+    if own_content:
+        assert state["png"] >= 1, (what, state)
+        assert state["video"] and state["video"]["src"].startswith("data:video/mp4"), (what, state)
+        assert state["video"]["ready"] >= 1 and state["video"]["duration"] > 0, (what, state)
+    return state
+
+
+@pytest.mark.slow
+def test_control_page_runs_the_payloads(browser, beacon, video_html, tmp_path):
+    """Plain nbconvert (no sanitizing, no policy) runs them: the payloads and the beacon work."""
+    from nbconvert import HTMLExporter
+
+    beacon_url, _, hits = beacon
+    hits.clear()
+    body, _ = HTMLExporter(template_name="classic").from_notebook_node(hostile_notebook(beacon_url, video_html))
+    page = tmp_path / "control.html"
+    page.write_text(body, encoding="utf-8")
+    browser.get(page.as_uri())
+    _click_links(browser)
+    _wait("the payloads to call the beacon",
+          lambda: {"html_script", "html_onerror", "html_iframe", "md_cell", "raw_cell"} <= {h.split("/")[-1] for h in hits})
+    hits.clear()
+
+
+@pytest.mark.slow
+def test_sanitized_page_from_disk_runs_nothing(browser, beacon, video_html, tmp_path):
+    beacon_url, mathjax, hits = beacon
+    exporter = _exporter("feedback")
+    exporter.mathjax_url = mathjax
+    body, _ = exporter.from_notebook_node(hostile_notebook(beacon_url, video_html), resources=dict(RESOURCES))
+    page = tmp_path / "feedback.html"
+    page.write_text(body, encoding="utf-8")
+    hits.clear()
+    browser.get(page.as_uri())
+    state = _check_inert(browser, beacon_url, hits, "a sanitized page")
+    assert state["csp"] == [], state["csp"]  # the policy blocked nothing: nothing tried, the page has what it needs
+
+
+# --------------------------------------------------------------------------- the real pipeline
+
+@pytest.fixture(scope="module")
+def graded(course_copy, beacon, video_html, tmp_path_factory):
+    """The course copy with one hostile submission (a correct solution plus the payloads),
+    autograded in the sandbox and its feedback generated; returns the course root."""
+    from labkit import course
+    from labkit.grading import sandbox
+
+    if sandbox.find() is None:
+        pytest.skip(sandbox.why_not())
+    root = course_copy
+    beacon_url, mathjax, _ = beacon
+    with open(root / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+        fh.write(f"\nc.HTMLExporter.mathjax_url = {mathjax!r}\n")  # offline: MathJax from the local listener
+    release = nbformat.read(root / "release" / ASSIGNMENT / "problems.ipynb", as_version=4)
+    source = nbformat.read(SOURCE, as_version=4)
+    nb = variants.make("solution", release, source)
+    nb.cells += hostile_cells(beacon_url, video_html)
+    downloads = tmp_path_factory.mktemp("downloads")
+    nbformat.write(nb, downloads / "hostile.ipynb")
+    done, skipped = course.collect(downloads, ASSIGNMENT, root)
+    assert [c.student for c in done] == ["hostile"] and not skipped
+    result = course.autograde(ASSIGNMENT, root, jobs=1, progress=False, students=["hostile"])
+    assert result["hostile"]["ok"], result
+    assert result["hostile"]["score"] == result["hostile"]["max_score"] == 30, result  # grading unaffected
+    assert result["hostile"]["flags"] == []
+    course.feedback(ASSIGNMENT, root, students=["hostile"], progress=False)
+    return root
+
+
+def _no_trace(root: Path, hits: list) -> None:
+    assert hits == [], f"the beacon was called: {hits}"
+    assert not list(root.rglob("pwned*")), list(root.rglob("pwned*"))
+
+
+@pytest.mark.slow
+def test_autograded_notebook_is_inert(graded, beacon):
+    root = graded
+    nb = nbformat.read(root / "autograded" / "hostile" / ASSIGNMENT / "problems.ipynb", as_version=4)
+    bad = [t[:200] for t in notebook_texts(nb) if active_markup(t)]
+    assert not bad, bad
+    text = json.dumps(nb)
+    for name in [n for n in SHOWN if n != "widget"]:
+        assert f"{MARK}{name}" in text, name
+    widget = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "HTML(value=" in str(o.get("data", {}))]
+    assert widget and all(list(o.data) == ["text/plain"] for o in widget)  # the live widget: its text only
+    assert "widgets" not in nb.metadata
+    assert any("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    assert "data:video/mp4;base64," in text
+    _no_trace(root, beacon[2])
+
+
+@pytest.mark.slow
+def test_feedback_page_runs_nothing(graded, browser, beacon):
+    root = graded
+    beacon_url, _, hits = beacon
+    page = root / "feedback" / "hostile" / ASSIGNMENT / "problems.html"
+    html = page.read_text(encoding="utf-8")
+    assert html.count("Content-Security-Policy") == 1 and "Score: 30.0 / 30.0" in html
+    assert "BEGIN HIDDEN TESTS" not in html and "hidden_configs" not in html
+    hits.clear()
+    browser.get(page.as_uri())
+    state = _check_inert(browser, beacon_url, hits, "the feedback page")
+    assert state["csp"] == [], state["csp"]
+    _no_trace(root, hits)
+
+
+@pytest.fixture(scope="module")
+def formgrader(graded, tmp_path_factory):
+    """``python -m labkit.course formgrader``'s server (Jupyter Lab in the course root) on
+    127.0.0.1 with a token; yields ``(base_url, token)``."""
+    from test_browser import _free_port
+
+    root = graded
+    home = tmp_path_factory.mktemp("jupyter-home")
+    settings = home / "settings" / "@jupyterlab" / "notebook-extension"
+    settings.mkdir(parents=True)
+    (settings / "tracker.jupyterlab-settings").write_text(json.dumps({"windowingMode": "none"}))
+    port, token = _free_port(), "labkit-hostile-pages"
+    env = dict(os.environ, LABKIT_MODE="grading", JUPYTER_CONFIG_DIR=str(home / "config"),
+               JUPYTER_RUNTIME_DIR=str(home / "runtime"), JUPYTERLAB_SETTINGS_DIR=str(home / "settings"),
+               JUPYTERLAB_WORKSPACES_DIR=str(home / "workspaces"))
+    cmd = [sys.executable, "-m", "jupyter", "lab", f"--ServerApp.root_dir={root}", "--LabApp.default_url=/formgrader",
+           "--no-browser", "--ServerApp.ip=127.0.0.1", f"--ServerApp.port={port}", "--ServerApp.port_retries=0",
+           f"--IdentityProvider.token={token}", "--LabApp.news_url=None",
+           "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-root")
+    log = open(home / "jupyter.log", "w")
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        def up():
+            if proc.poll() is not None:
+                pytest.fail(f"the formgrader's server exited: {(home / 'jupyter.log').read_text()[-3000:]}")
+            try:
+                with urllib.request.urlopen(f"{base}/api/status?token={token}", timeout=5):
+                    return True
+            except OSError:
+                return False
+        _wait("the formgrader's server", up, timeout=180)
+        yield base, token
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+def _terminals(base: str, token: str) -> list:
+    with urllib.request.urlopen(f"{base}/api/terminals?token={token}", timeout=10) as r:
+        return json.loads(r.read())
+
+
+@pytest.mark.slow
+def test_formgrader_view_runs_nothing(graded, formgrader, browser, beacon):
+    from nbgrader.api import Gradebook
+
+    root = graded
+    base, token = formgrader
+    beacon_url, _, hits = beacon
+    with Gradebook(f"sqlite:///{root / 'gradebook.db'}") as gb:
+        sid = gb.find_submission_notebook("problems", ASSIGNMENT, "hostile").id
+    browser.get(f"{base}/formgrader?token={token}")  # logs in (the token sets the session cookie)
+    hits.clear()
+    browser.get(f"{base}/formgrader/submissions/{sid}/")
+    # The formgrader's own scripts still work under the policy: it loads the grades through its API.
+    _wait("the formgrader to fill in the scores", lambda: browser.execute_script(
+        "return Array.from(document.querySelectorAll('input.score')).some(i => i.value !== '')"))
+    state = _check_inert(browser, beacon_url, hits, "the formgrader's view")
+    assert state["csp"] == [], state["csp"]
+    assert _terminals(base, token) == []
+    _no_trace(root, hits)
+
+
+@pytest.mark.slow
+def test_autograded_notebook_in_jupyterlab_runs_nothing(graded, formgrader, browser, beacon):
+    """The grader opens the submission as a live notebook ("Open live notebook")."""
+    root = graded
+    base, token = formgrader
+    beacon_url, _, hits = beacon
+    hits.clear()
+    browser.get(f"{base}/lab/tree/autograded/hostile/{ASSIGNMENT}/problems.ipynb?token={token}")
+    _wait("JupyterLab to show the notebook", lambda: browser.execute_script(
+        f"return document.body.innerText.includes('{MARK}attachment')"), timeout=180)
+    time.sleep(5)
+    text = browser.execute_script("return document.body.innerText")
+    assert hits == [], hits
+    missing = [n for n in SHOWN if f"{MARK}{n}" not in text and n != "widget"]
+    assert not missing, missing
+    assert browser.execute_script(
+        "const b = arguments[0]; return Array.from(document.querySelectorAll('*')).filter(e => "
+        "Array.from(e.attributes).some(a => /^on/i.test(a.name) && a.value.includes(b))).length", beacon_url) == 0
+    assert _terminals(base, token) == []
+    _no_trace(root, hits)
+
+
+# Reused from the other end-to-end tests: the course copy, its submissions, the browser.
+from test_browser import driver  # noqa: E402,F401
+from test_nbgrader_roundtrip import ASSIGNMENT, SOURCE, course_copy, variants  # noqa: E402,F401
