@@ -400,6 +400,7 @@ def test_course_config_wires_the_pages():
     assert ClearHiddenTests in cfg.GenerateFeedback.preprocessors
     assert cfg.HTMLExporter.preprocessors == [pages.SanitizeSubmission] and cfg.HTMLExporter.sanitize_html
     assert str(pages.TEMPLATE_DIR) == cfg.HTMLExporter.extra_template_basedirs[0]
+    assert pages.SanitizeSubmission().enabled  # nbgrader registers its steps without enabling them
     c = Config()
     pages.configure(c)
     pages.configure(c)  # twice: still one sanitizing step
@@ -497,6 +498,13 @@ def _wait(what, probe, timeout=60.0):
         time.sleep(0.5)
 
 
+def blocked(state) -> list[str]:
+    """What the page policy blocked, but fonts (a stylesheet of the page names icon fonts that
+    are not there next to a file): a blocked script would be the page's own, broken, or an
+    attack that got past the sanitizer."""
+    return [v for v in state["csp"] if not v.startswith("font-src")]
+
+
 def _check_inert(d, beacon_url, hits, what: str, own_content: bool = True) -> dict:
     """The page open in ``d`` ran nothing of the submission and still shows its text."""
     if own_content:
@@ -529,7 +537,8 @@ def test_control_page_runs_the_payloads(browser, beacon, video_html, tmp_path):
     browser.get(page.as_uri())
     _click_links(browser)
     _wait("the payloads to call the beacon",
-          lambda: {"html_script", "html_onerror", "html_iframe", "md_cell", "raw_cell"} <= {h.split("/")[-1] for h in hits})
+          lambda: {"html_script", "html_onerror", "html_iframe", "html_img", "md_cell", "md_output"}
+          <= {h.split("/")[-1] for h in hits})
     hits.clear()
 
 
@@ -544,7 +553,7 @@ def test_sanitized_page_from_disk_runs_nothing(browser, beacon, video_html, tmp_
     hits.clear()
     browser.get(page.as_uri())
     state = _check_inert(browser, beacon_url, hits, "a sanitized page")
-    assert state["csp"] == [], state["csp"]  # the policy blocked nothing: nothing tried, the page has what it needs
+    assert blocked(state) == [], state["csp"]  # the policy blocked nothing: nothing tried, the page has what it needs
 
 
 # --------------------------------------------------------------------------- the real pipeline
@@ -611,7 +620,7 @@ def test_feedback_page_runs_nothing(graded, browser, beacon):
     hits.clear()
     browser.get(page.as_uri())
     state = _check_inert(browser, beacon_url, hits, "the feedback page")
-    assert state["csp"] == [], state["csp"]
+    assert blocked(state) == [], state["csp"]
     _no_trace(root, hits)
 
 
@@ -679,9 +688,10 @@ def test_formgrader_view_runs_nothing(graded, formgrader, browser, beacon):
     browser.get(f"{base}/formgrader/submissions/{sid}/")
     # The formgrader's own scripts still work under the policy: it loads the grades through its API.
     _wait("the formgrader to fill in the scores", lambda: browser.execute_script(
-        "return Array.from(document.querySelectorAll('input.score')).some(i => i.value !== '')"))
+        "const s = Array.from(document.querySelectorAll('input.score'));"
+        "return s.length > 0 && s.every(i => i.placeholder !== '')"))
     state = _check_inert(browser, beacon_url, hits, "the formgrader's view")
-    assert state["csp"] == [], state["csp"]
+    assert blocked(state) == [], state["csp"]
     assert _terminals(base, token) == []
     _no_trace(root, hits)
 

@@ -62,6 +62,7 @@ from urllib.parse import urlsplit
 from nbconvert.preprocessors import Preprocessor
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
+from traitlets import Bool
 from traitlets.config import LoggingConfigurable
 from turbohtml.clean import OnDisallowed, Policy, Sanitizer
 
@@ -392,6 +393,9 @@ def clean_notebook(nb) -> NotebookNode:
 class SanitizeSubmission(Preprocessor):
     """nbconvert preprocessor: :func:`clean_notebook` (last in autograde; in every HTML export
     of nbgrader). Cheap and idempotent, so running it twice costs nothing."""
+
+    # On unless configured off: nbgrader registers its steps without enabling them.
+    enabled = Bool(True, help="Sanitize (leave on: the pages trust what this leaves).").tag(config=True)
 
     def preprocess(self, nb, resources):
         clean_notebook(nb)
