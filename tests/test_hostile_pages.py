@@ -40,6 +40,10 @@ from traitlets.config import Config
 
 from labkit.grading import pages
 
+# Reused from the other end-to-end tests: the browser, the course copy and its submissions.
+from test_browser import _free_port, driver  # noqa: F401  (driver: a fixture)
+from test_nbgrader_roundtrip import ASSIGNMENT, SOURCE, course_copy, variants  # noqa: F401  (course_copy: a fixture)
+
 REPO = Path(__file__).resolve().parents[1]
 MARK = "SHOWN-"  # every payload carries visible text "SHOWN-<name>" that must still show
 
@@ -50,19 +54,17 @@ PNG = ("iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAIAAAD91JpzAAAAFklEQVR4nGP8z8DAwMDAxMDA
 
 @pytest.fixture(scope="module")
 def video_html() -> str:
+    """A video as the course's notebooks show it (``labkit.media.Video`` in student mode)."""
     import numpy as np
 
     from labkit import media
 
     frames = np.zeros((6, 32, 48, 3), np.uint8)
     frames[:, 8:24, 8:40] = 220
-    os.environ.setdefault("LABKIT_MODE", "student")
-    html = media.Video(frames, fps=10)._repr_html_()
-    if html is None:  # grading mode renders nothing; encode it directly
-        import mediapy
-
-        media._ensure_ffmpeg()
-        html = mediapy.show_video(frames, fps=10, return_html=True)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("LABKIT_MODE", "student")
+        html = media.Video(frames, fps=10)._repr_html_()
+    assert html and "data:video/mp4;base64," in html
     return html
 
 
@@ -112,6 +114,7 @@ def other_payloads(beacon: str) -> dict[str, dict]:
         "md_output": {"text/markdown": f'{MARK}md_output <img src="x" onerror="{attack(beacon, "md_output")}"> '
                                        f'[click-me](javascript:{attack(beacon, "md_output_link")})'},
         "unknown": {"application/x-hostile": attack(beacon, "unknown")},
+        "latex": {"text/latex": f'{MARK}latex $x$ <img src="x" onerror="{attack(beacon, "latex")}">'},
     }
 
 
@@ -185,7 +188,7 @@ def hostile_notebook(beacon: str, video: str):
 
 
 #: Names whose text must show in every page (JavaScript/SVG/unknown outputs show their text/plain).
-SHOWN = [*html_payloads("b"), "javascript", "svg", "md_output", "widget", "md_cell", "raw_cell", "attachment"]
+SHOWN = [*html_payloads("b"), "javascript", "svg", "md_output", "latex", "widget", "md_cell", "raw_cell", "attachment"]
 
 _ACTIVE_TAGS = {"script", "iframe", "frame", "svg", "math", "object", "embed", "form", "meta", "base", "style",
                 "link", "template", "portal"}
@@ -259,7 +262,8 @@ def test_html_outputs_keep_their_text_and_nothing_active(name):
 
 def test_every_output_mime_type():
     outs = [pages.clean_output(new_output("display_data", data=d)) for d in other_payloads(B).values()]
-    js_, svg, md, unknown = outs
+    js_, svg, md, unknown, latex = outs
+    assert latex.data == other_payloads(B)["latex"]  # kept: every reader shows LaTeX as escaped text
     assert js_.data == {"text/plain": f"{MARK}javascript"}
     assert svg.data == {"text/plain": f"{MARK}svg"}
     assert "text/markdown" in md.data and f"{MARK}md_output" in md.data["text/markdown"]
@@ -628,8 +632,6 @@ def test_feedback_page_runs_nothing(graded, browser, beacon):
 def formgrader(graded, tmp_path_factory):
     """``python -m labkit.course formgrader``'s server (Jupyter Lab in the course root) on
     127.0.0.1 with a token; yields ``(base_url, token)``."""
-    from test_browser import _free_port
-
     root = graded
     home = tmp_path_factory.mktemp("jupyter-home")
     settings = home / "settings" / "@jupyterlab" / "notebook-extension"
@@ -717,7 +719,3 @@ def test_autograded_notebook_in_jupyterlab_runs_nothing(graded, formgrader, brow
     assert _terminals(base, token) == []
     _no_trace(root, hits)
 
-
-# Reused from the other end-to-end tests: the course copy, its submissions, the browser.
-from test_browser import driver  # noqa: E402,F401
-from test_nbgrader_roundtrip import ASSIGNMENT, SOURCE, course_copy, variants  # noqa: E402,F401

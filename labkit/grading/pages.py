@@ -64,7 +64,11 @@ from nbformat import NotebookNode
 from nbformat.v4 import new_output
 from traitlets import Bool
 from traitlets.config import LoggingConfigurable
-from turbohtml.clean import OnDisallowed, Policy, Sanitizer
+try:  # nbconvert's own sanitizer (a dependency of nbconvert 7.18)
+    from turbohtml.clean import OnDisallowed, Policy, Sanitizer
+except ImportError as exc:  # pragma: no cover (an older nbconvert)
+    raise ImportError("labkit.grading.pages needs nbconvert's HTML sanitizer turbohtml: "
+                      "pip install 'nbconvert>=7.18' (or 'turbohtml>=1.16')") from exc
 
 __all__ = ["configure", "SanitizeSubmission", "SafeMarkdown2HTML", "PageHead", "clean_html",
            "safe_markdown", "clean_output", "clean_cell", "clean_notebook", "content_security_policy",
