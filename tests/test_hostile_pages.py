@@ -241,7 +241,7 @@ def notebook_texts(nb) -> list[str]:
                 out += [base64.b64decode(v).decode("utf-8", "replace") for m, v in bundle.items() if m != "image/png"]
         for o in cell.get("outputs", []):
             for mime, value in (o.get("data") or {}).items():
-                if mime not in ("text/plain", *pages.RASTER):
+                if mime not in ("text/plain", "text/latex", *pages.RASTER):  # those two: shown as text
                     out.append(value if isinstance(value, str) else json.dumps(value))
     out.append(json.dumps(nb.metadata))
     return out
