@@ -45,19 +45,19 @@ if not os.environ.get("LABKIT_COURSE_SETTINGS_ONLY"):
 
     labkit.exercises.configure(c)
 
+    # Everything a submission shows is the student's (its outputs come from a kernel the
+    # student controls), so the autograded notebook, the feedback page and the formgrader's
+    # view show it inert: no script, event handler, javascript: URL, frame, SVG or widget
+    # survives, and the pages carry a strict Content-Security-Policy. This also sets the
+    # feedback's steps: grades, every cell's output (the hidden tests' messages included) but
+    # not the hidden tests' code. See labkit.grading.pages.
+    from labkit.grading import pages  # noqa: E402
+
+    pages.configure(c)
+
 # Which worked derivations the release hands out as exercises: "core" (the default: none, all
 # worked), "all", or a list of names (`python -m labkit.exercises notebooks/source/lab2` lists them).
 c.OptionalExercises.release = "core"
-
-# Everything a submission shows is the student's (its outputs come from a kernel the student
-# controls), so the autograded notebook, the feedback page and the formgrader's view show it
-# inert: no script, event handler, javascript: URL, frame, SVG or widget survives, and the pages
-# carry a strict Content-Security-Policy. This also sets the feedback's steps: grades, every
-# cell's output (the hidden tests' messages included) but not the hidden tests' code, so the
-# hidden configurations can be reused next year. See labkit.grading.pages.
-from labkit.grading import pages  # noqa: E402
-
-pages.configure(c)
 
 # Discussion answers in the (ungraded) task notebooks are markdown cells whose model answer
 # sits between "<!-- ### BEGIN SOLUTION -->" and "<!-- ### END SOLUTION -->" (HTML comments, so
