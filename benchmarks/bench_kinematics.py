@@ -2,7 +2,7 @@
 
     python benchmarks/bench_kinematics.py [--n 20000] [--subset 2000] [--repeats 5]
 
-The chain is ``labkit.robots.six_r()`` (Modern Robotics Example 4.3, L = 1). For N random
+The chain is ``labkit.grading.answers.six_r()`` (Modern Robotics Example 4.3, L = 1). For N random
 configurations it times, per pose:
 
 * labkit ``fk_space`` / ``jacobian_space``: one call on the ``(N, 6)`` array of configurations;
@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 import labkit as lk
-from labkit import robots
+from labkit.grading.answers import six_r
 
 
 # --------------------------------------------------------------------------- MJCF of a screw chain
@@ -126,7 +126,7 @@ def main(argv=None) -> None:
     if N < 8 or K < 1 or reps < 1:
         ap.error("need --n >= 8, --subset >= 1 and --repeats >= 1")
 
-    chain = robots.six_r()
+    chain = six_r()
     S, M = chain.S_list, chain.M
     rng = np.random.default_rng(args.seed)
     thetas = rng.uniform(-np.pi, np.pi, (N, chain.n))

@@ -4,6 +4,9 @@ Textbook arms (Lynch & Park, *Modern Robotics*) are written down here from their
 figures; the real arms are read from their published descriptions: the SO-ARM 101
 from its URDF (:mod:`labkit.urdf`) and the UR5e from its MuJoCo Menagerie model
 (:mod:`labkit.sim`). Lengths in metres (textbook arms: in units of L).
+
+The arm of the graded problems (MR Example 4.3) is not among them: its screws and home
+pose are the answer to Problem 1, so it lives in the instructor's answer key.
 """
 
 from __future__ import annotations
@@ -14,8 +17,7 @@ from labkit import _checks
 from labkit.chain import Chain, joint_angles
 from labkit.lie import rot_x, rot_z
 
-__all__ = ["three_r", "six_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e"]
-
+__all__ = ["three_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e"]
 
 
 def three_r(L1: float = 1.0, L2: float = 1.0) -> Chain:
@@ -43,25 +45,6 @@ def three_r(L1: float = 1.0, L2: float = 1.0) -> Chain:
                   [1, 0, 0, 0, -L2, 0]], dtype=float).T
     M = np.array([[0, 0, 1, L1], [0, 1, 0, 0], [-1, 0, 0, -L2], [0, 0, 0, 1]], dtype=float)
     return Chain(S, M, ("joint1", "joint2", "joint3"), name="3R (MR Ex. 4.1)")
-
-
-def six_r(L: float = 1.0) -> Chain:
-    """The 6R spatial open chain of MR Example 4.3 (all joints at zero: arm along 
-    >>> arm = six_r()
-    >>> arm.joint_types
-    ('revolute', 'revolute', 'revolute', 'revolute', 'revolute', 'revolute')
-    >>> arm.fk(np.zeros(6))[:3, 3]                   # M: the tool 3L along +y
-    array([ 0.0000,  3.0000,  0.0000])
-    """
-    L = _checks.positive_length(L, "L")
-    S = np.array([[0, 0, 1, 0, 0, 0],
-                  [0, 1, 0, 0, 0, 0],
-                  [-1, 0, 0, 0, 0, 0],
-                  [-1, 0, 0, 0, 0, L],
-                  [-1, 0, 0, 0, 0, 2 * L],
-                  [0, 1, 0, 0, 0, 0]], dtype=float).T
-    M = np.array([[1, 0, 0, 0], [0, 1, 0, 3 * L], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
-    return Chain(S, M, tuple(f"joint{i}" for i in range(1, 7)), name="6R (MR Ex. 4.3)")
 
 
 def rrprrr(L1: float = 1.0, L2: float = 1.0) -> Chain:

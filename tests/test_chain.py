@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 import labkit as lk
 from labkit import robots
+from labkit.grading.answers import six_r
 from labkit.chain import Chain
 
 DEG = math.pi / 180
@@ -59,8 +60,8 @@ def body_screws(S, M):
 seeds = st.integers(0, 2**32 - 1)
 SETTINGS = settings(deadline=None, max_examples=40)
 
-TEXTBOOK = {"three_r": robots.three_r(), "six_r": robots.six_r(), "rrprrr": robots.rrprrr(),
-            "three_r_scaled": robots.three_r(0.7, 1.3), "six_r_scaled": robots.six_r(0.25)}
+TEXTBOOK = {"three_r": robots.three_r(), "six_r": six_r(), "rrprrr": robots.rrprrr(),
+            "three_r_scaled": robots.three_r(0.7, 1.3), "six_r_scaled": six_r(0.25)}
 
 
 # --------------------------------------------------------------------------- against MR
@@ -185,7 +186,7 @@ def test_jacobian_fd_matches_analytic_in_both_frames(seed):
 def test_jacobian_fd_against_plain_differences_of_position():
     """No matrix log involved: the tip point moves with dp/dtheta_i = v_i + w_i x p,
     where (w_i, v_i) is column i of the space Jacobian."""
-    chain = robots.six_r()
+    chain = six_r()
     th = np.array([30, -45, 60, -30, 45, -60]) * DEG
     h = 1e-6
     p = chain.fk(th)[:3, 3]
@@ -439,7 +440,7 @@ def test_name_and_ee_name_must_be_strings():
 def test_six_by_six_list_of_rows_gets_a_hint():
     """A 6x6 nested list is read as six screws; when its transpose is a valid screw list the
     student most likely wrote the columns as rows, and the error says so."""
-    S = robots.six_r().S_list
+    S = six_r().S_list
     with pytest.raises(ValueError, match=r"read as one screw per element.*np\.array\(S_list\)"):
         lk.fk_space(S.tolist(), np.eye(4), np.zeros(6))
     np.testing.assert_array_equal(lk.fk_space(np.array(S.tolist()), np.eye(4), np.zeros(6)), np.eye(4))
@@ -472,7 +473,7 @@ def test_theta_forms_agree():
 def test_revolute_joints_are_periodic_at_huge_angles():
     """theta + 2 pi k is the same pose (k ~ 1.6e5: theta ~ 1e6 rad), within the rounding
     of the angle itself (~1e6 * 2^-52 ~ 1e-10)."""
-    chain = robots.six_r()
+    chain = six_r()
     th = np.array([0.3, -1.2, np.pi, 2.0, -np.pi, 0.7])
     k = np.array([159155, -159155, 3, 0, 159154, 7])
     big = th + 2 * np.pi * k

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from labkit import grading, robots
+from labkit.grading.answers import six_r
 from labkit.grading import CheckFailed
 from labkit.grading.checks import find_function
 
@@ -40,7 +41,7 @@ EXTRA_DEG = {"d": [170, -120, 135, 200, -95, 15], "e": [1, -2, 3, -4, 5, -6],
 TABLE = {**CONFIGS_DEG, **EXTRA_DEG}
 ABC = grading.named_configs(CONFIGS_DEG)
 MANY = grading.named_configs(TABLE, "b", "c", "d", "e", "f") + grading.random_configs(4, seed=3)
-SIX_R = robots.six_r()
+SIX_R = six_r()
 FREE = grading.NO_RULES
 
 
@@ -372,13 +373,21 @@ def test_not_callable_and_wrong_signature():
         find_function("fk_6r_poe", None, 1)
 
 
-def test_unknown_reference_and_bad_configurations():
-    # References are objects now: a name of the old API is refused, not guessed.
-    for name in ("seven_r", "six_r", "ur5e"):
-        with pytest.raises(TypeError, match="reference must be"):
+def test_references_by_name_and_unknown_references(capsys):
+    # A graded reference is named by string; here (the answer key importable) it is the arm itself.
+    grading.check_pose(fk_mr, ABC, reference="six_r", rules=FREE)
+    grading.check_jacobian(jac_mr, ABC, reference="six_r", rules=FREE)
+    grading.check_screws(lambda: (M6, S6), reference="six_r", rules=FREE)
+    out = capsys.readouterr().out
+    assert out.count("correct at all 3") == 2 and "M and all 6 screws are right" in out
+    for name in ("seven_r", "ur5e"):
+        with pytest.raises(ValueError, match="no reference named"):
             grading.check_pose(fk_mr, ABC, reference=name)
-        with pytest.raises(TypeError, match="reference must be"):
+        with pytest.raises(ValueError, match="no reference named"):
             grading.check_jacobian(jac_mr, ABC, reference=name)
+    for bad in (3, None, ""):
+        with pytest.raises(TypeError, match="reference"):
+            grading.check_pose(fk_mr, ABC, reference=bad)
     with pytest.raises(ValueError, match="6 finite joint values"):
         grading.check_pose(fk_mr, [np.zeros(5)], reference=SIX_R)
     with pytest.raises(ValueError, match="6 finite joint values"):
@@ -421,9 +430,14 @@ def test_jacobian_report_names_the_wrong_columns():
         J[3:, 4] += 0.1
         return J
 
+    b = grading.named_configs(TABLE, "b")
     msg = fails_with(grading.check_jacobian, col5, "wrong columns (joint numbers, 1-based): 5 (v)",
-                     "omega rows are right", configs=grading.named_configs(TABLE, "b"))
-    assert "expected J" in msg and "your     J" in msg
+                     "omega rows are right", configs=b)
+    # Neither the expected matrix nor any entry of it is printed.
+    assert "expected J" not in msg
+    for x in SIX_R.jacobian(b[0].theta).ravel():
+        if abs(x) > 1e-3 and abs(x - round(x)) > 1e-3:
+            assert f"{x:.4f}" not in msg and f"{x:.3f}" not in msg, (x, msg)
 
 
 def test_jacobian_wrong_shape():
@@ -517,8 +531,73 @@ def test_ur5e_forgot_kinematics(ur5e):
     mujoco, model, _ = ur5e
     fresh = mujoco.MjData(model)  # never computed: site_xmat is all zeros
     fn = _ur5e_fn((mujoco, model, fresh), kinematics=False)
-    fails_with(grading.check_pose, fn, "rotation block is all zeros", "mj_kinematics",
-               "same matrix for every theta", reference=grading.menagerie_site(*UR5E), configs=ABC)
+    msg = fails_with(grading.check_pose, fn, "rotation block is all zeros", reference=grading.menagerie_site(*UR5E),
+                     configs=ABC)
+    # The headline is the forgotten mj_kinematics, not "it does not use its argument".
+    assert msg.splitlines()[1].startswith("Likely cause: MuJoCo's kinematics were never computed")
+    assert "mj_kinematics(model, data)" in msg.splitlines()[1] and "does not use its argument" not in msg
+    # Computed once (at another qpos) and then not again: the same pose every time.
+    once = mujoco.MjData(model)
+    once.qpos[:6] = 0.3
+    mujoco.mj_kinematics(model, once)
+    msg = fails_with(grading.check_pose, _ur5e_fn((mujoco, model, once), kinematics=False),
+                     reference=grading.menagerie_site(*UR5E), configs=ABC)
+    assert msg.splitlines()[1].startswith("Likely cause: fn returns the same pose for every theta: after writing")
+    assert "mj_kinematics" in msg.splitlines()[1]
+
+
+def test_ur5e_frame_named_by_the_student(ur5e, capsys):
+    frame = dict(frame_var="P2_FRAME")
+    ref = grading.model_frame("universal_robots_ur5e", namespace={"P2_FRAME": "attachment_site"}, **frame)
+    assert isinstance(ref, grading.ModelFrame) and ref.frame_var == "P2_FRAME"
+    assert ref.choices() == {"sites": ("attachment_site",), "bodies": ("wrist_3_link",)}
+    grading.check_pose(_ur5e_fn(ur5e), ABC, reference=ref)
+    assert "fn (pose of site 'attachment_site', named in P2_FRAME): correct at all 3" in capsys.readouterr().out
+    # A body may be named as well; the check then compares with MuJoCo's pose of that body.
+    body = grading.model_frame("universal_robots_ur5e", namespace={"P2_FRAME": "wrist_3_link"}, **frame)
+    grading.check_pose(_ur5e_fn(ur5e, frame="body"), ABC, reference=body)
+    msg = fails_with(grading.check_pose, _ur5e_fn(ur5e), configs=ABC, reference=body)
+    assert "pose of body 'wrist_3_link', named in P2_FRAME" in msg
+    # Read from the caller's namespace (in a notebook: the kernel's), by default.
+    globals()["P2_TEST_FRAME"] = "attachment_site"
+    try:
+        grading.check_pose(_ur5e_fn(ur5e), ABC,
+                           reference=grading.model_frame("universal_robots_ur5e", frame_var="P2_TEST_FRAME"))
+    finally:
+        del globals()["P2_TEST_FRAME"]
+    # Not set, not a name, or a frame the joints do not move (it would make the problem trivial).
+    for ns, pattern in [({}, "P2_FRAME is not set"), ({"P2_FRAME": 3}, "P2_FRAME = a int does not name"),
+                        ({"P2_FRAME": "flange"}, "P2_FRAME = 'flange' does not name a frame"),
+                        ({"P2_FRAME": "base"}, "the choices: sites 'attachment_site'; bodies 'wrist_3_link'")]:
+        with pytest.raises(CheckFailed, match=pattern):
+            grading.check_pose(_ur5e_fn(ur5e), ABC,
+                               reference=grading.model_frame("universal_robots_ur5e", namespace=ns, **frame))
+
+
+def test_ur5e_frame_as_the_grader_plans_it(ur5e):
+    from labkit.grading.checks import planning
+    from labkit.grading.runner import run_calls
+
+    recorded = []
+    token = planning.set(recorded)
+    try:  # the grader's plan reads the test cell before any student's value is known
+        grading.check_pose("fk_ur5e_mujoco", ABC,
+                           reference=grading.model_frame("universal_robots_ur5e", frame_var="P2_FRAME",
+                                                         namespace={}))
+    finally:
+        planning.reset(token)
+    problem = recorded[0].problem
+    assert problem.frame_var == "P2_FRAME" and recorded[0].cases[0].label == "a"
+    calls = run_calls(_ur5e_fn(ur5e), [c.args for c in recorded[0].cases])
+    with pytest.raises(RuntimeError, match="with_frame"):
+        problem.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15)
+    site = problem.with_frame("attachment_site")  # the value harvested from the graded kernel
+    assert site.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
+    assert not problem.with_frame("wrist_3_link").judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
+    for bad in ("base", "", None, ["attachment_site"], "x" * 500):
+        with pytest.raises(ValueError, match="the choices") as info:
+            problem.with_frame(bad)
+        assert len(str(info.value)) < 400
 
 
 # --------------------------------------------------------------------------- nbgrader settings
@@ -532,3 +611,135 @@ def test_cell_timeout_leaves_room_above_a_test_cell():
     # A test cell runs at most CHECK_BUDGET in the student's function, plus the reference.
     assert cfg.Execute.timeout >= 1.5 * grading.CHECK_BUDGET + 5
     assert grading.CALL_TIMEOUT < grading.CHECK_BUDGET
+
+
+# --------------------------------------------------------------------------- what feedback never shows
+
+def test_hidden_feedback_shows_no_configuration_and_nothing_the_function_wrote():
+    hidden = grading.hidden_configs("leak", 6)
+    marker = "MARKER-7f3a"
+
+    def leaky(theta):
+        warnings.warn(f"{marker} {theta}")
+        print(marker, theta)
+        if theta[0] > 0:
+            raise ValueError(f"{marker} theta = {theta}")
+        return fk_mr(np.radians(theta))
+
+    msg = fails_with(grading.check_pose, leaky, "hidden configurations (not shown)", configs=hidden)
+    assert marker not in msg and "theta =" not in msg
+    for c in hidden:
+        for t in c.theta:
+            if abs(np.degrees(t) / 90 - round(np.degrees(t) / 90)) > 1e-6:  # 90-degree multiples: too common
+                assert f"{t:.4f}" not in msg and f"{t:.3f}" not in msg, (t, msg)
+    # An exception class named after the configuration is not repeated either.
+    named = type("Leak" + "".join(f"{abs(t):.3f}" for t in hidden[0].theta).replace(".", "p"), (Exception,), {})
+
+    def raises_own(theta):
+        raise named()
+
+    msg = fails_with(grading.check_pose, raises_own, "6 of them: raised an object of its own class", configs=hidden)
+    assert "Leak" not in msg
+
+
+def test_the_graders_feedback_quotes_nothing_the_submission_wrote():
+    from labkit.grading.checks import decide
+    from labkit.grading.problems import PoseProblem
+    from labkit.grading.runner import run_calls
+
+    def chatty(theta):
+        warnings.warn("<script>alert(1)</script>")
+        raise KeyError("<b>look at me</b>")
+
+    problem = PoseProblem(SIX_R)
+    cases = problem.cases(ABC)
+    calls = run_calls(chatty, [c.args for c in cases], timeout=5, budget=15)
+    graded = decide(problem, "fk", cases, calls, [], FREE, 5, 15)  # as the trusted grader calls it
+    assert not graded.ok and "fk raised KeyError" in graded.message
+    assert "look at me" not in graded.message and "script" not in graded.message
+    own = decide(problem, "fk", cases, calls, [], FREE, 5, 15, echo=True)  # the student's own kernel
+    assert "look at me" in own.message
+
+
+# --------------------------------------------------------------------------- expected data (no answer key)
+
+def _variants():
+    """Wrong Problem 1 / 3 functions, written on top of MR."""
+    S_flip, S_plus, S_v4 = S6.copy(), S6.copy(), S6.copy()
+    S_flip[:, 2] *= -1
+    S_plus[3:] *= -1
+    S_v4[3:, 3] *= -1
+    B6 = mr.Adjoint(mr.TransInv(M6)) @ S6
+
+    def jac_upto(extra):
+        def f(th):
+            J = np.zeros((6, 6))
+            for i in range(6):
+                J[:, i] = mr.Adjoint(product(S6, th, order=range(min(6, i + extra)))) @ S6[:, i]
+            return J
+        return f
+
+    poses = [fk_mr, lambda th: fk_mr(np.radians(th)), lambda th: fk_mr(th).T,
+             lambda th: product(S6, th, order=range(5, -1, -1)) @ M6, lambda th: M6 @ product(S6, th),
+             lambda th: product(B6, th) @ M6, lambda th: product(S6, th), lambda th: mr.FKinSpace(M6, S_plus, th),
+             lambda th: mr.FKinSpace(M6, S6[[3, 4, 5, 0, 1, 2]], th), lambda th: mr.FKinSpace(M6, S_flip, th),
+             lambda th: mr.FKinSpace(M6, S_v4, th), lambda th: product(S6, th, order=range(5)) @ M6,
+             lambda th: fk_mr(np.zeros(6)), lambda th: fk_mr(th) + 0.01]
+    jacobians = [jac_mr, lambda th: mr.JacobianBody(B6, th), lambda th: jac_mr(np.radians(th)),
+                 lambda th: jac_mr(th)[[3, 4, 5, 0, 1, 2]], lambda th: jac_mr(th).T,
+                 lambda th: mr.JacobianSpace(S_plus, th), lambda th: mr.JacobianSpace(S_v4, th),
+                 lambda th: S6.copy(), jac_upto(0), jac_upto(1), jac_upto(2), lambda th: jac_upto(6)(th)]
+    screws = [lambda: (M6, S6), lambda: (M6, S_v4), lambda: (M6, S_flip), lambda: (M6, S6[[3, 4, 5, 0, 1, 2]]),
+              lambda: (M6, S6.T.copy()), lambda: (np.eye(4), S6), lambda: (M6, 2 * S6), lambda: (S6, M6)]
+    return poses, jacobians, screws
+
+
+def _causes(message: str) -> list[str]:
+    return [ln for ln in message.splitlines() if ln.startswith(("Likely cause", "Or:"))]
+
+
+def test_expected_data_judges_as_the_answer_key_does():
+    # The committed expected data of the graded problems (what a student's labkit has).
+    from labkit.grading import expected
+    from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
+    from labkit.grading.runner import run_calls
+
+    data = expected.load("six_r")
+    configs = grading.named_configs(CONFIGS_DEG)
+    poses, jacobians, screws = _variants()
+    for make, fns in ((PoseProblem, poses), (JacobianProblem, jacobians)):
+        key, digests = make(SIX_R), make(data)
+        cases = key.cases(configs)
+        assert digests.cases(configs) == cases
+        for fn in fns:
+            calls = run_calls(fn, [c.args for c in cases])
+            a = key.judge("f", cases, calls, 5, 15)
+            b = digests.judge("f", cases, calls, 5, 15)
+            assert (a.ok, a.cases_ok) == (b.ok, b.cases_ok), (a.message, b.message)
+            assert _causes(a.message) == _causes(b.message), (a.message, b.message)
+    for fn in screws:
+        calls = run_calls(fn, [()])
+        a = ScrewsProblem(SIX_R).judge("s", [None], calls, 5, 5)
+        b = ScrewsProblem(data).judge("s", [None], calls, 5, 5)
+        assert a.message == b.message
+    # A configuration the data does not hold cannot be judged without the answer key.
+    other = grading.named_configs({"z": [1, 2, 3, 4, 5, 6]})
+    with pytest.raises(CheckFailed, match="cannot be checked at z"):
+        grading.check_pose(fk_mr, other, reference=data, rules=FREE)
+
+
+def test_digests_accept_within_tol_and_never_beyond_three_tol():
+    from labkit.grading.expected import EntryDigests, WholeDigest
+
+    rng = np.random.default_rng(5)
+    tol = 1e-6
+    x = rng.uniform(-3, 3, (40, 4))
+    entries = EntryDigests.make(b"salt", "test", 4 * tol, x)
+    whole = WholeDigest.make(b"salt", "whole", 4 * tol, x)
+    for _ in range(20):
+        near = x + rng.uniform(-tol, tol, x.shape)
+        assert entries.entries_ok(near).all() and whole.matches(near)
+        far = x + rng.choice([-1, 1], x.shape) * rng.uniform(3.0001 * tol, 1e-3, x.shape)
+        assert not entries.entries_ok(far).any() and not whole.matches(far)
+    assert not entries.entries_ok(x * np.nan).any() and not whole.matches(x[:3])
+    assert np.all((entries.offsets >= 0) & (entries.offsets < 4 * tol))

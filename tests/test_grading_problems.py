@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from labkit import grading, robots
+from labkit.grading.answers import six_r
 from labkit.grading import CheckFailed
 from labkit.grading.problems import Case, JacobianProblem, PoseProblem, ScrewsProblem
 from labkit.grading.runner import Call, Returned
@@ -31,7 +32,7 @@ def home(length: float) -> np.ndarray:
 
 
 S_REF, M_REF = screws(L), home(L)
-ARM = robots.six_r(L)
+ARM = six_r(L)
 SECRETS = ("0.37", "0.74", "1.11", ".370", ".740")
 CONFIGS = grading.named_configs({"a": [0] * 6, "b": [30, -45, 60, -30, 45, -60], "c": [90, 0, -90, 45, -45, 0]})
 
@@ -277,3 +278,38 @@ def test_checks_raise_with_the_message_and_print_one_line(capsys):
     assert capsys.readouterr() == ("", "")
     grading.check_pose(fk, CONFIGS, reference=ARM, tol=1e-3, rules=grading.NO_RULES)
     assert len(capsys.readouterr().out.splitlines()) == 1
+
+
+# --------------------------------------------------------------------------- no expected value in any message
+
+def _expected_strings(values, configs) -> set[str]:
+    """Entries of the expected results as a message could print them (3 and 4 decimals),
+    leaving out integers and what the configurations' own description prints."""
+    shown = " ".join(c.describe() for c in configs)
+    out = set()
+    for x in np.concatenate([np.ravel(v) for v in values]):
+        if abs(x) > 1e-3 and abs(x - round(x)) > 1e-3:
+            out |= {s for s in (f"{x:.3f}", f"{x:.4f}", f"{x:.6f}") if s not in shown}
+    return out
+
+
+def test_pose_and_jacobian_feedback_never_prints_an_expected_entry():
+    S_v4 = with_column(3, np.r_[S_REF[:3, 3], -S_REF[3:, 3]])
+    from labkit.chain import Chain
+
+    wrong_arm = Chain(S_v4, M_REF)
+    secrets = _expected_strings([ARM.fk(c.theta) for c in CONFIGS] + [ARM.jacobian(c.theta) for c in CONFIGS],
+                                CONFIGS)
+    assert len(secrets) > 20
+    poses = [lambda th: ARM.fk(np.radians(th)), lambda th: ARM.fk(th).T, wrong_arm.fk,
+             lambda th: ARM.fk(th) + 0.01, lambda th: ARM.fk(th)[:3]]
+    jacobians = [lambda th: ARM.jacobian(th).T, wrong_arm.jacobian, lambda th: ARM.jacobian(th) * 1.5]
+    for check, fns in ((grading.check_pose, poses), (grading.check_jacobian, jacobians)):
+        for fn in fns:
+            with pytest.raises(CheckFailed) as info:
+                check(fn, CONFIGS, reference=ARM, rules=grading.NO_RULES)
+            msg = str(info.value)
+            leaked = [s for s in secrets if s in msg]
+            assert not leaked, f"the feedback gives away {leaked}:\n{msg}"
+    with pytest.raises(CheckFailed, match="joint 4's v has the wrong sign"):
+        grading.check_pose(wrong_arm.fk, CONFIGS, reference=ARM, rules=grading.NO_RULES)

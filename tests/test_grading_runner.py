@@ -22,9 +22,10 @@ import labkit as lk
 import labkit.chain
 from labkit import grading, robots
 from labkit.chain import fk_space as poe
+from labkit.grading.answers import six_r
 from labkit.grading.runner import MAX_RESULT_SIZE, Call, Returned, run_calls
 
-ARM = robots.six_r()
+ARM = six_r()
 ZERO = np.zeros(6)
 
 
@@ -352,10 +353,10 @@ def test_watch_ignores_labkit_internal_calls_and_other_modules():
     watch = ("labkit.chain",)
     # Chain.fk is called from here; what it calls inside labkit.chain is not listed.
     assert run_calls(lambda th: ARM.fk(th), [(ZERO,)], watch=watch)[0].watched == ["labkit.chain.Chain.fk"]
-    # robots.six_r builds a Chain: a call from labkit.robots into labkit.chain, not from here.
-    assert run_calls(lambda th: robots.six_r(), [(ZERO,)], watch=watch)[0].watched == []
-    assert run_calls(lambda th: robots.six_r(), [(ZERO,)], watch=("labkit.robots",))[0].watched == [
-        "labkit.robots.six_r"]
+    # robots.three_r builds a Chain: a call from labkit.robots into labkit.chain, not from here.
+    assert run_calls(lambda th: robots.three_r(), [(ZERO,)], watch=watch)[0].watched == []
+    assert run_calls(lambda th: robots.three_r(), [(ZERO,)], watch=("labkit.robots",))[0].watched == [
+        "labkit.robots.three_r"]
     # The Lie-group helpers are not watched; a prefix of a name is not the module.
     assert run_calls(lambda th: lk.exp_se3(np.ones(6), 0.1), [(ZERO,)], watch=watch)[0].watched == []
     assert run_calls(_helper, [(ZERO,)], watch=("labkit.cha",))[0].watched == []

@@ -76,13 +76,13 @@ def instructor_notebook():
              solution=True, points=2),
         cell("raise RuntimeError('an unlocked cell must not run')\n"),
         graded_cell("p1_screws", "from labkit import grading, robots\n"
-                               "grading.check_screws('screws', reference=robots.six_r())\n"),
+                               "grading.check_screws('screws', reference='six_r')\n"),
         graded_cell("p1_visible", "from labkit import grading, robots\n"
-                                "grading.check_pose('fk', grading.named_configs(TABLE), reference=robots.six_r())\n"),
+                                "grading.check_pose('fk', grading.named_configs(TABLE), reference='six_r')\n"),
         graded_cell("p1_hidden", "from labkit import grading, robots\n### BEGIN HIDDEN TESTS\n"
-                               "grading.check_pose('fk', grading.hidden_configs('p1', 4), reference=robots.six_r())\n"
+                               "grading.check_pose('fk', grading.hidden_configs('p1', 4), reference='six_r')\n"
                                "grading.check_jacobian('jac', grading.hidden_configs('p3', 2), "
-                               "reference=robots.six_r())\n### END HIDDEN TESTS\n"),
+                               "reference='six_r')\n### END HIDDEN TESTS\n"),
     ])
 
 
@@ -166,9 +166,9 @@ def test_a_test_cell_without_a_check_cannot_be_planned():
 @pytest.mark.parametrize("where, source, error", [
     ("configs", "TABLE = 1 / 0\n", "ZeroDivisionError"),
     ("p1_visible", "from labkit import grading, robots\ngrading.check_pose('fk', grading.named_configs(NOPE), "
-                   "reference=robots.six_r())\n", "NameError"),
+                   "reference='six_r')\n", "NameError"),
     ("p1_visible", "from labkit import grading, robots\ngrading.check_pose(print, grading.named_configs(TABLE), "
-                   "reference=robots.six_r())\n", "must name the function under test as a string"),
+                   "reference='six_r')\n", "must name the function under test as a string"),
 ])
 def test_a_failing_cell_of_the_instructor_notebook_is_a_plan_error(where, source, error):
     nb = instructor_notebook()

@@ -15,6 +15,7 @@ import pytest
 
 import labkit as lk
 from labkit import robots
+from labkit.grading.answers import six_r
 
 DEG = math.pi / 180
 PROBLEM_CONFIGS = {
@@ -56,7 +57,7 @@ def test_three_r_lengths_scale_the_geometry():
 # --------------------------------------------------------------------------- 6R (Ex. 4.3, Problems 1 and 3)
 
 def test_six_r_is_the_book_chain():
-    chain = robots.six_r()
+    chain = six_r()
     S, M = six_r_book()
     np.testing.assert_array_equal(chain.S_list, S)
     np.testing.assert_array_equal(chain.M, M)
@@ -66,7 +67,7 @@ def test_six_r_is_the_book_chain():
 @pytest.mark.parametrize("config", PROBLEM_CONFIGS)
 @pytest.mark.parametrize("L", [1.0, 0.3])
 def test_six_r_problem_configs_against_mr(config, L):
-    chain = robots.six_r(L)
+    chain = six_r(L)
     S, M = six_r_book(L)
     th = PROBLEM_CONFIGS[config]
     T = chain.fk(th)
@@ -85,7 +86,7 @@ def test_six_r_config_c_closed_form():
     the cumulative angles -90, -45, -90 deg about -x. Joint 6 is at zero, and joint 1
     turns the whole arm by +90 deg about z.
     """
-    T = robots.six_r().fk(PROBLEM_CONFIGS["c"])
+    T = six_r().fk(PROBLEM_CONFIGS["c"])
 
     def arm_dir(a):  # direction of a link turned by a about -x: y -> cos(a) y - sin(a) z
         return np.array([0.0, math.cos(a), -math.sin(a)])
@@ -155,7 +156,7 @@ def test_rrprrr_jacobian_input_checks():
 LENGTH_ARGS = [
     (lambda v: robots.three_r(L1=v), "L1"),
     (lambda v: robots.three_r(L2=v), "L2"),
-    (lambda v: robots.six_r(v), "L"),
+    (lambda v: six_r(v), "L"),
     (lambda v: robots.rrprrr(L1=v), "L1"),
     (lambda v: robots.rrprrr(L2=v), "L2"),
     (lambda v: robots.rrprrr_jacobian(np.zeros(6), L2=v), "L2"),

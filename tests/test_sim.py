@@ -7,10 +7,11 @@ import pytest
 
 import labkit as lk
 from labkit import models, robots, sim
+from labkit.grading.answers import six_r
 from labkit.chain import Chain
 
 mujoco = sim.mujoco
-TEXTBOOK = {"three_r": robots.three_r, "six_r": robots.six_r, "rrprrr": robots.rrprrr}
+TEXTBOOK = {"three_r": robots.three_r, "six_r": six_r, "rrprrr": robots.rrprrr}
 
 
 @pytest.fixture(scope="module")

@@ -132,7 +132,8 @@ def three_r_home(out: Path, fast: bool) -> Path:
 
 @figure("six_r_home", "the 6R arm of MR Example 4.3 at home: joint axes 1-6, lengths L, {s}, {b}")
 def six_r_home(out: Path, fast: bool) -> Path:
-    from labkit import plot, robots
+    from labkit import plot
+    from labkit.grading.answers import six_r  # the graded arm: drawn on the instructor's side
 
     # Joints 1-3 meet at the origin of {s}; 4 and 5 cross the y axis at L and 2L; joint 6
     # turns about the y axis itself (drawn half way between joint 5 and {b}).
@@ -140,7 +141,7 @@ def six_r_home(out: Path, fast: bool) -> Path:
     below = (0, 0, -0.6)
     fig, ax = _figure3d((9.0, 4.2), 60 if fast else 120)
     plot.plot_schematic(
-        robots.six_r(), ax=ax, joint_points=points, joint_size=0.33, frame_length=0.75,
+        six_r(), ax=ax, joint_points=points, joint_size=0.33, frame_length=0.75,
         arrow_shift=[0, -1.45, 0, 0, 0, -0.5],
         label_offsets={1: (0.15, 0, -0.12), 3: (0, 0, 0.12), 6: (0, -0.1, 0.25)},
         frame_label_offset=(0.3, -0.35, -0.3), zoom=1.45,

@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from labkit.grading import feedback as fb
-from labkit.grading.problems import Case, JacobianProblem, PoseProblem, Problem, ScrewsProblem, Verdict
+from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProblem, Problem, ScrewsProblem,
+                                     Verdict)
 from labkit.grading.rules import READY_MADE, Rules, violations
 from labkit.grading.runner import Call, run_calls
 
@@ -106,18 +107,20 @@ def find_function(fn, namespace: dict | None, nargs: int) -> Callable:
 
 
 def decide(problem: Problem, name: str, cases: Sequence[Case], calls: Sequence[Call],
-           found: Sequence[str], rules: Rules, timeout: float, budget: float) -> Verdict:
+           found: Sequence[str], rules: Rules, timeout: float, budget: float, echo: bool = False) -> Verdict:
     """The verdict on one check from plain data: rule findings first, then the numbers.
 
     ``found``: what a reading of the source found (:func:`labkit.grading.rules.violations`);
     the calls add what they were seen to call in watched modules. Used alike by the
-    notebook's checks and by the trusted grader.
+    notebook's checks and by the trusted grader. ``echo``: the message may quote what the
+    function produced (exception messages, warnings): set by the student's own kernel,
+    off by default, so the grader's feedback shows nothing a submission wrote.
     """
     seen = sorted({w for c in calls for w in c.watched})
     findings = list(found) + [f"{name} called {w} while it ran" for w in seen]
     if findings:
         return Verdict(False, fb.rule_message(name, findings, rules.why), [False] * len(cases))
-    return problem.judge(name, cases, calls, timeout, budget)
+    return problem.judge(name, cases, calls, timeout, budget, echo=echo)
 
 
 def _kernel_sources() -> list[str]:
@@ -129,7 +132,7 @@ def _kernel_sources() -> list[str]:
     shell = get_ipython()
     if shell is None:
         return []
-    # The course's own cells (test cells name references such as robots.six_r(); the setup
+    # The course's own cells (test cells name references such as model_frame(...); the setup
     # cell reads sys.modules) are not the student's code. The trusted grader tells them apart
     # by their nbgrader metadata; here they are recognised by what they call.
     return [s for s in shell.user_ns.get("In", []) if isinstance(s, str) and s.strip()
@@ -191,7 +194,7 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
                     _HUNG[func] = case.text
                 except TypeError:
                     pass
-        verdict = decide(problem, name, cases, calls, found, rules, timeout, budget)
+        verdict = decide(problem, name, cases, calls, found, rules, timeout, budget, echo=True)
     if not verdict.ok:
         raise CheckFailed(verdict.message) from None
     print(verdict.message)
@@ -201,18 +204,53 @@ def _caller_globals(namespace, fn):
     return sys._getframe(2).f_globals if isinstance(fn, str) and namespace is None else namespace
 
 
+def _named(make, reference, tol):
+    """The problem ``make(reference[, tol])``, a reference given by name resolved by
+    :func:`labkit.grading.expected.resolve` (and the name kept on the problem)."""
+    name = None
+    if isinstance(reference, str):
+        from labkit.grading import expected
+
+        name, reference = reference, expected.resolve(reference)
+    problem = make(reference) if tol is None else make(reference, tol)
+    problem.reference_name = name
+    return problem
+
+
+def _frame_problem(reference: ModelFrame, tol) -> PoseProblem:
+    """A pose problem on the frame the student named: planned as is (the grader reads the
+    name from the graded kernel and calls ``with_frame``), else resolved now."""
+    problem = PoseProblem(reference) if tol is None else PoseProblem(reference, tol)
+    if planning.get() is not None:
+        return problem
+    var = reference.frame_var
+    if not reference.is_set:
+        raise CheckFailed(f"{var} is not set. In the solution cell, state which frame your function returns "
+                          f"the pose of, e.g. {var} = \"attachment_site\", and run that cell; the choices: "
+                          f"{reference.choices_text()}.")
+    try:
+        return problem.with_frame(reference.chosen)
+    except ValueError as exc:
+        raise CheckFailed(str(exc)) from None
+
+
 def check_pose(fn, configs, *, reference, tol: float | None = None, namespace: dict | None = None,
                rules: Rules = READY_MADE, timeout: float = CALL_TIMEOUT, budget: float = CHECK_BUDGET) -> None:
     """Check a forward-kinematics function ``fn(theta) -> (4, 4)``.
 
     ``configs``: :func:`~labkit.grading.named_configs`, :func:`~labkit.grading.hidden_configs`,
-    a dict label -> theta or a list of thetas (radians). ``reference``: a
-    :class:`~labkit.chain.Chain`, a :class:`~labkit.grading.SiteReference`
-    (:func:`~labkit.grading.menagerie_site`) or a function ``theta -> (4, 4)``.
+    a dict label -> theta or a list of thetas (radians). ``reference``: the name of a graded
+    reference (a str such as ``"six_r"``, see :mod:`labkit.grading.expected`), a
+    :class:`~labkit.chain.Chain`, a frame of a MuJoCo model
+    (:func:`~labkit.grading.menagerie_site`, or :func:`~labkit.grading.model_frame` for a
+    frame the student names) or a function ``theta -> (4, 4)``.
     ``tol``: per entry (translation in m; default :data:`~labkit.grading.POSE_TOL`).
     Prints one line when right; otherwise raises :class:`CheckFailed` with the feedback.
     """
-    problem = PoseProblem(reference) if tol is None else PoseProblem(reference, tol)
+    if isinstance(reference, ModelFrame):
+        problem = _frame_problem(reference, tol)
+    else:
+        problem = _named(PoseProblem, reference, tol)
     check(problem, fn, configs, namespace=_caller_globals(namespace, fn), rules=rules,
           timeout=timeout, budget=budget)
 
@@ -221,14 +259,14 @@ def check_jacobian(fn, configs, *, reference, tol: float | None = None, namespac
                    rules: Rules = READY_MADE, timeout: float = CALL_TIMEOUT,
                    budget: float = CHECK_BUDGET) -> None:
     """Check a space-Jacobian function ``fn(theta) -> (6, n)``; arguments as :func:`check_pose`
-    (``reference``: a Chain or a function ``theta -> (6, n)``)."""
-    problem = JacobianProblem(reference) if tol is None else JacobianProblem(reference, tol)
+    (``reference``: a reference's name, a Chain or a function ``theta -> (6, n)``)."""
+    problem = _named(JacobianProblem, reference, tol)
     check(problem, fn, configs, namespace=_caller_globals(namespace, fn), rules=rules,
           timeout=timeout, budget=budget)
 
 
 def check_screws(fn, *, reference, namespace: dict | None = None, rules: Rules = READY_MADE,
                  timeout: float = CALL_TIMEOUT) -> None:
-    """Check ``fn() -> (M, S_list)`` against ``reference`` (a Chain) joint by joint."""
-    check(ScrewsProblem(reference), fn, None, namespace=_caller_globals(namespace, fn), rules=rules,
-          timeout=timeout, budget=timeout, nargs=0)
+    """Check ``fn() -> (M, S_list)`` against ``reference`` (a reference's name or a Chain) joint by joint."""
+    check(_named(ScrewsProblem, reference, None), fn, None, namespace=_caller_globals(namespace, fn),
+          rules=rules, timeout=timeout, budget=timeout, nargs=0)

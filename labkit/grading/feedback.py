@@ -2,17 +2,17 @@
 
 Problems (:mod:`labkit.grading.problems`) decide what is wrong; this module says it.
 ``ADVICE`` maps a mistake's key to the sentence shown when that mistake reproduces the
-student's numbers; the helpers below format configurations, matrices and amounts.
+student's numbers; the helpers below format labels, amounts and why a call gave nothing to
+compare. Nothing here formats an expected result, nor a result of the student's (which may
+hold the answer, e.g. transposed): feedback names the wrong entry and the likely cause.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import builtins
 
 from labkit.grading.runner import Call
 
-FMT = dict(precision=4, suppress_small=True, floatmode="fixed", sign=" ", max_line_width=200,
-           threshold=1000)
 #: Failing cases shown in detail in one message (the rest are listed by label).
 MAX_DETAILED = 3
 
@@ -43,6 +43,8 @@ ADVICE: dict[str, str] = {
                      "check the sign in the exponential, e^([S] theta) with a plus.",
     "joint_sign": "joint {k} turns the wrong way: check the sign of omega (and v) in S{k}, and that "
                   "it is multiplied by +theta[{i}].",
+    "joint_v_sign": "joint {k}'s v has the wrong sign: in S{k}, v = -omega x q (= q x omega) for a point "
+                    "q on joint {k}'s axis, not omega x q.",
     "joint_missing": "the factor of joint {k}, e^[S{k}]th{k}, is missing from the product.{extra}",
     "body_jacobian": "this is the body Jacobian J_b = Ad(T^-1) J_s, expressed in the end-effector frame. "
                      "The space Jacobian is J_s1 = S1, J_si = Ad(e^[S1]th1 ... e^[S(i-1)]th(i-1)) S_i.",
@@ -54,6 +56,11 @@ ADVICE: dict[str, str] = {
                   "them, J_si = Ad(e^[S1]th1 ... e^[S(i-1)]th(i-1)) S_i.",
     "one_short": "the product in Ad(...) stops one joint early: column i needs the exponentials of "
                  "joints 1 .. i-1 (0-based: range(i) for column i), not 1 .. i-2.",
+    "later_joint": "column i's adjoint includes the joint after i: J_si = Ad(e^[S1]th1 ... "
+                   "e^[S(i-1)]th(i-1)) S_i uses only the joints before i. (Joint i's own exponential "
+                   "may be included, it leaves S_i unchanged; no joint after i may.)",
+    "full_product": "every column uses the whole product e^[S1]th1 ... e^[Sn]thn: column i may use "
+                    "only the joints before it, J_si = Ad(e^[S1]th1 ... e^[S(i-1)]th(i-1)) S_i.",
     "reversed_product": "the partial product is multiplied in reverse order: it is e^[S1]th1 "
                         "e^[S2]th2 ... e^[S(i-1)]th(i-1), joint 1 leftmost.",
     "adjoint_inverse": "the adjoint of the inverse is used: J_si = Ad(T_(i-1)) S_i with T_(i-1) = "
@@ -69,22 +76,18 @@ ADVICE: dict[str, str] = {
     "joint_order": "the joint values go into qpos in reverse order: theta[0] is the first joint, qpos[0].",
     "constant": "{name} returns the same matrix for every theta: it does not use its argument "
                 "(e.g. it reads a global variable, or uses a theta defined outside the function).",
+    "mj_not_computed": "MuJoCo's kinematics were never computed: data.site_xpos / site_xmat (and xpos / "
+                       "xmat) stay zero until mujoco.mj_kinematics(model, data) (or mj_forward) runs. "
+                       "Call it in {name}, after writing theta into data.qpos.",
+    "mj_stale": "{name} returns the same pose for every theta: after writing theta into data.qpos, call "
+                "mujoco.mj_kinematics(model, data) (or mj_forward) before reading the pose; otherwise "
+                "MuJoCo's poses are those of an earlier qpos. (Or theta is not used at all.)",
 }
 
 
 def advice(key: str, **values) -> str:
     """The sentence for mistake ``key``, with its placeholders filled."""
     return ADVICE[key].format(**values) if values else ADVICE[key]
-
-
-def vec(x) -> str:
-    return np.array2string(np.asarray(x, dtype=float), separator=", ", **FMT)
-
-
-def matrix_lines(label: str, A: np.ndarray, indent: str) -> str:
-    body = np.array2string(A, **FMT).splitlines()
-    pad = " " * len(label)
-    return "\n".join(indent + (label if k == 0 else pad) + ln for k, ln in enumerate(body))
 
 
 def amount(x: float) -> str:
@@ -104,12 +107,20 @@ def labels(names: list[str]) -> str:
     return ", ".join(parts) if len(parts) < 2 else ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
-def call_problem(call: Call, name: str, timeout: float, budget: float) -> str:
-    """Why a call gave nothing to compare ('' when it returned)."""
+def call_problem(call: Call, name: str, timeout: float, budget: float, echo: bool = True) -> str:
+    """Why a call gave nothing to compare ('' when it returned).
+
+    ``echo``: quote what the function produced (its exception's message and lines). Off, only
+    the exception's type is named, and only when it is one of Python's own.
+    """
     if call.status == "raised":
         if call.exc_type == "NotImplementedError" and not call.exc_message:
             return (f"{name} is not written yet: it raises NotImplementedError. Replace "
                     f"`raise NotImplementedError()` with your code.")
+        if not echo:
+            kind = call.exc_type if isinstance(getattr(builtins, call.exc_type, None), type) else "an exception"
+            return (f"{name} raised {kind}. Run it yourself on a configuration of your own to see the "
+                    f"message and the line.")
         where = "".join(f"\n      {ln}" for ln in call.exc_where)
         msg = f": {call.exc_message}" if call.exc_message else ""
         return f"{name} raised {call.exc_type}{msg}{where}"
@@ -121,7 +132,7 @@ def call_problem(call: Call, name: str, timeout: float, budget: float) -> str:
         return (f"{name} did not return within {timeout:g} s and was stopped. Look for a loop that "
                 f"never ends (e.g. `while i < 6:` without `i += 1`) or a very slow step.")
     if call.status == "crashed":
-        return f"{name} crashed: {call.exc_message}."
+        return f"{name} crashed: {call.exc_message}." if echo else f"{name} crashed (its process died)."
     if call.status == "skipped":
         return f"{name} was not run on this one (it timed out before)."
     return ""

@@ -1,0 +1,521 @@
+"""Named references of the graded test cells: the answer key, or expected data without answers.
+
+A graded test cell names its reference by string::
+
+    grading.check_pose("fk_6r_poe", grading.named_configs(CONFIGS_DEG), reference="six_r")
+
+:func:`resolve` turns the name into something a problem can judge against:
+
+* in the instructor's repository, where the answer key :mod:`labkit.grading.answers` can be
+  imported, the reference itself (a :class:`~labkit.chain.Chain`);
+* in a student's copy of labkit (no answer key), an :class:`ExpectedReference` read from the
+  expected data that :func:`build` writes at release time into ``expected_data/`` next to
+  this module (package data, so a ``pip install`` from the student repository has it).
+
+What the expected data holds, for each visible configuration of each named check (and
+nothing for hidden configurations, which a release does not contain):
+
+* one salted SHA-256 digest per **entry** of the expected result, of that entry quantised:
+  with ``q = 4 * tol`` and an offset ``o`` chosen at build time so that the expected value
+  ``x`` lies in the middle half of its bin (``(x - o) / q = m + u``, ``u`` in ``[1/4, 3/4]``),
+  the digest is of the bin number ``m``. A student's value ``y`` is accepted when
+  ``floor((y - o) / q) == m``: always when ``|y - x| <= tol``, never when ``|y - x| > 3 tol``;
+* for each known mistake (degrees for radians, a transposed rotation, body screws, one
+  joint's sign, ...), one digest of the whole mistaken result, quantised the same way with
+  offsets of its own, so the feedback can still name the mistake;
+* for a screw table, the same per entry of ``M`` and ``S_list`` (so the feedback names the
+  joint and whether omega or v is off), and a digest of each ``v``'s direction.
+
+The file holds digests, offsets in ``[0, q)`` and the tolerances: no expected entry in plain
+text. It is not a secret either: anyone can test a guess against a per-entry digest, which
+tells no more than the visible check itself would tell a student who queries it entry by
+entry; it makes the answer not one ``print`` away. The grade does not rest on it: the
+trusted grader judges hidden configurations, drawn from the course secret, that no student
+sees.
+
+``python -m labkit.grading.expected build --assignment NAME [--course DIR]`` (re)writes the
+data of one assignment from its release notebooks; the course's ``release`` command calls
+:func:`build` after nbgrader's ``generate_assignment``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "EntryDigests",
+           "WholeDigest", "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR"]
+
+#: Where the expected data of each assignment is stored (``<assignment>.json``).
+DATA_DIR = Path(__file__).resolve().with_name("expected_data")
+#: Bin width of the quantisation, in units of the problem's tolerance.
+BIN_FACTOR = 4
+FORMAT = 1
+_HEX = 32  # hex digits kept of each SHA-256 digest (128 bits)
+_KINDS = ("pose", "jacobian", "screws")
+
+
+# =========================================================================== the answer key, or not
+
+def answer_key():
+    """The module :mod:`labkit.grading.answers`, or None where it is not installed (a student's labkit)."""
+    try:
+        return importlib.import_module("labkit.grading.answers")
+    except ModuleNotFoundError as exc:
+        if exc.name == "labkit.grading.answers":
+            return None
+        raise
+
+
+def resolve(name: str):
+    """The reference named ``name``: the answer key's object where it exists, else the
+    :class:`ExpectedReference` of the expected data. ValueError names what is known."""
+    if not isinstance(name, str) or not name:
+        raise TypeError(f"a reference name must be a non-empty str, got {name!r}")
+    key = answer_key()
+    if key is not None:
+        return key.reference(name)
+    return load(name)
+
+
+def load(name: str, data_dir: str | os.PathLike | None = None) -> "ExpectedReference":
+    """The expected data of reference ``name`` from every assignment's file in ``data_dir``
+    (default :data:`DATA_DIR`)."""
+    folder = Path(data_dir) if data_dir is not None else DATA_DIR
+    blocks: dict[str, list[dict]] = {k: [] for k in _KINDS}
+    title, n, known = None, None, set()
+    for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"the expected data {path} cannot be read ({exc}); reinstall labkit") from None
+        if data.get("format") != FORMAT:
+            raise ValueError(f"the expected data {path} has format {data.get('format')!r}, this labkit reads "
+                             f"{FORMAT}: update labkit from the student repository")
+        refs = data.get("references", {})
+        known.update(refs)
+        if name in refs:
+            ref = refs[name]
+            title, n = ref["title"], int(ref["n"])
+            for kind in _KINDS:
+                if kind in ref:
+                    blocks[kind].append(ref[kind])
+    if title is None:
+        where = f" (there: {', '.join(sorted(known))})" if known else ""
+        raise ValueError(f"no reference named {name!r} in this labkit's expected data{where}. The expected "
+                         f"data comes with the course's release of labkit: install labkit from the student "
+                         f"repository again (on Colab: rerun the setup cell).")
+    return ExpectedReference(name, title, n, blocks)
+
+
+# =========================================================================== digests
+
+def _digest(salt: bytes, context: str, bins: Sequence[int]) -> str:
+    h = hashlib.sha256(salt)
+    h.update(context.encode())
+    h.update(b"|")
+    h.update(",".join(str(int(b)) for b in bins).encode())
+    return h.hexdigest()[:_HEX]
+
+
+def _bins(y: np.ndarray, offsets: np.ndarray, q: float) -> np.ndarray | None:
+    """Bin numbers of ``y`` (None when not finite or astronomically large)."""
+    with np.errstate(all="ignore"):
+        k = np.floor((np.asarray(y, dtype=float) - offsets) / q)
+    if not np.all(np.isfinite(k)) or np.max(np.abs(k), initial=0) > 1e15:
+        return None
+    return k.astype(np.int64)
+
+
+def case_key(salt: bytes, context: str, theta) -> str:
+    """The salted name of a configuration (``theta`` in rad), so the data holds no angles either."""
+    th = np.asarray(theta, dtype=float).ravel() + 0.0   # -0.0 -> 0.0
+    return _digest(salt, context + "|theta", [round(float(t) * 1e9) for t in th])
+
+
+@dataclass(frozen=True)
+class EntryDigests:
+    """One digest per entry of an expected array (shape ``offsets.shape``)."""
+
+    salt: bytes
+    context: str
+    q: float
+    offsets: np.ndarray
+    digests: tuple[str, ...]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.offsets.shape
+
+    def ok_at(self, index: Sequence[tuple[int, ...]], values) -> np.ndarray:
+        """Whether ``values[k]`` lies in the bin of the expected entry ``index[k]``."""
+        values = np.asarray(values, dtype=float).ravel()
+        flat = [int(np.ravel_multi_index(ix, self.shape)) for ix in index]
+        if values.size != len(flat):
+            raise ValueError(f"{values.size} values for {len(flat)} entries")
+        out = np.zeros(len(flat), dtype=bool)
+        for j, (f, v) in enumerate(zip(flat, values)):
+            k = _bins(np.array([v]), self.offsets.ravel()[f:f + 1], self.q)
+            out[j] = k is not None and _digest(self.salt, f"{self.context}|{f}", [k[0]]) == self.digests[f]
+        return out
+
+    def entries_ok(self, y) -> np.ndarray:
+        """Per entry of ``y`` (of :attr:`shape`): whether it lies in the expected entry's bin."""
+        y = np.asarray(y, dtype=float)
+        if y.shape != self.shape:
+            raise ValueError(f"shape {y.shape} is not the expected {self.shape}")
+        index = [np.unravel_index(f, self.shape) for f in range(y.size)]
+        return self.ok_at(index, y.ravel()).reshape(self.shape)
+
+    @classmethod
+    def make(cls, salt: bytes, context: str, q: float, x: np.ndarray) -> "EntryDigests":
+        x = np.asarray(x, dtype=float)
+        offsets = _offsets(salt, context, q, x)
+        k = _bins(x, offsets, q)
+        digests = tuple(_digest(salt, f"{context}|{f}", [b]) for f, b in enumerate(k.ravel()))
+        return cls(salt, context, q, offsets, digests)
+
+    def to_json(self) -> dict:
+        return {"offsets": self.offsets.tolist(), "digests": list(self.digests)}
+
+    @classmethod
+    def from_json(cls, salt: bytes, context: str, q: float, d: dict) -> "EntryDigests":
+        offsets = np.array(d["offsets"], dtype=float)
+        digests = tuple(str(s) for s in d["digests"])
+        if len(digests) != offsets.size:
+            raise ValueError(f"expected data {context}: {len(digests)} digests for {offsets.size} entries")
+        return cls(salt, context, q, offsets, digests)
+
+
+@dataclass(frozen=True)
+class WholeDigest:
+    """One digest of a whole expected array (a known mistake's result, a direction)."""
+
+    salt: bytes
+    context: str
+    q: float
+    offsets: np.ndarray
+    digest: str
+
+    def matches(self, y) -> bool:
+        y = np.asarray(y, dtype=float)
+        if y.shape != self.offsets.shape:
+            return False
+        k = _bins(y, self.offsets, self.q)
+        return k is not None and _digest(self.salt, self.context, k.ravel()) == self.digest
+
+    @classmethod
+    def make(cls, salt: bytes, context: str, q: float, x: np.ndarray) -> "WholeDigest":
+        x = np.asarray(x, dtype=float)
+        offsets = _offsets(salt, context, q, x)
+        return cls(salt, context, q, offsets, _digest(salt, context, _bins(x, offsets, q).ravel()))
+
+    def to_json(self) -> dict:
+        return {"offsets": self.offsets.tolist(), "digest": self.digest}
+
+    @classmethod
+    def from_json(cls, salt: bytes, context: str, q: float, d: dict) -> "WholeDigest":
+        return cls(salt, context, q, np.array(d["offsets"], dtype=float), str(d["digest"]))
+
+
+def _offsets(salt: bytes, context: str, q: float, x: np.ndarray) -> np.ndarray:
+    """Offsets in ``[0, q)`` that put each ``x`` at ``u q`` inside its bin, ``u`` in ``[1/4, 3/4]``
+    drawn reproducibly from the salt (a rebuild with the same salt gives the same file)."""
+    seed = int.from_bytes(hashlib.sha256(salt + b"|offsets|" + context.encode()).digest()[:8], "little")
+    u = np.random.default_rng(seed).uniform(0.25, 0.75, np.shape(x))
+    return np.mod(np.asarray(x, dtype=float) - u * q, q)
+
+
+# =========================================================================== answers of one case
+
+class DigestAnswer:
+    """The expected result of one case as digests (a student's labkit): per entry, and per
+    known mistake. The same questions as :class:`labkit.grading.problems.ValueAnswer` answers
+    with the reference at hand."""
+
+    value = None
+
+    def __init__(self, entries: EntryDigests, mistakes: list[tuple[str, str, WholeDigest]]):
+        self.entries, self.mistakes = entries, mistakes
+
+    @property
+    def shape(self):
+        return self.entries.shape
+
+    def entries_ok(self, got: np.ndarray) -> np.ndarray:
+        return self.entries.entries_ok(got)
+
+    def explains(self, got: np.ndarray) -> list[str]:
+        return [key for key, _, sig in self.mistakes if sig.matches(got)]
+
+    def advice(self, key: str) -> str:
+        return next(a for k, a, _ in self.mistakes if k == key)
+
+
+class DigestScrews:
+    """A screw table's answer as digests: per entry of ``M`` and ``S_list``, and the direction
+    of each v (the questions of :class:`labkit.grading.problems.ValueScrews`)."""
+
+    def __init__(self, M: EntryDigests, S: EntryDigests, vdir: list[WholeDigest | None]):
+        self.M, self.S, self.vdir = M, S, vdir
+
+    def m_rotation_is(self, R) -> bool:
+        return bool(self.M.ok_at([(r, c) for r in range(3) for c in range(3)], np.asarray(R)).all())
+
+    def m_position_is(self, p) -> bool:
+        return bool(self.M.ok_at([(r, 3) for r in range(3)], p).all())
+
+    def omega_is(self, i: int, w) -> bool:
+        return bool(self.S.ok_at([(r, i) for r in range(3)], w).all())
+
+    def v_is(self, i: int, v) -> bool:
+        return bool(self.S.ok_at([(r, i) for r in range(3, 6)], v).all())
+
+    def v_direction_is(self, i: int, u) -> bool | None:
+        return None if self.vdir[i] is None else self.vdir[i].matches(u)
+
+
+# =========================================================================== a reference without answers
+
+class ExpectedReference:
+    """A named reference as the expected data knows it: only at the configurations the
+    release's visible checks use. ``title`` names it in messages; ``n`` joints."""
+
+    def __init__(self, name: str, title: str, n: int, blocks: dict[str, list[dict]]):
+        self.name, self.title, self.n, self._blocks = name, title, n, blocks
+
+    def __repr__(self) -> str:
+        return f"ExpectedReference({self.name!r}: {self.title})"
+
+    def kinds(self) -> list[str]:
+        return [k for k in _KINDS if self._blocks.get(k)]
+
+    def _block(self, kind: str, tol: float) -> list[dict]:
+        blocks = [b for b in self._blocks.get(kind, []) if math.isclose(float(b["tol"]), tol, rel_tol=1e-9)]
+        if not blocks:
+            have = sorted({float(b["tol"]) for b in self._blocks.get(kind, [])})
+            raise ValueError(f"the expected data of {self.name!r} holds no {kind} checks with tol={tol:g}"
+                             + (f" (it has tol {', '.join(f'{t:g}' for t in have)})" if have else ""))
+        return blocks
+
+    def answer(self, kind: str, theta, tol: float) -> DigestAnswer | None:
+        """The answer of a ``kind`` check (``"pose"`` / ``"jacobian"``) at ``theta``, or None
+        when the data does not hold that configuration (a hidden or changed one)."""
+        for b in self._block(kind, tol):
+            salt, q = bytes.fromhex(b["salt"]), float(b["q"])
+            ctx = f"{self.name}|{kind}"
+            key = case_key(salt, ctx, theta)
+            case = b["cases"].get(key)
+            if case is None:
+                continue
+            base = f"{ctx}|{key}"
+            entries = EntryDigests.from_json(salt, base + "|value", q, case["value"])
+            mistakes = [(m["key"], m["advice"], WholeDigest.from_json(salt, f"{base}|{m['key']}", q, m))
+                        for m in case["mistakes"]]
+            return DigestAnswer(entries, mistakes)
+        return None
+
+    def varies(self, kind: str, tol: float) -> bool:
+        """Whether the expected results differ between the stored configurations."""
+        return any(b.get("varies", True) for b in self._block(kind, tol))
+
+    def screws(self, tol: float) -> DigestScrews:
+        b = self._block("screws", tol)[-1]
+        salt, q, ctx = bytes.fromhex(b["salt"]), float(b["q"]), f"{self.name}|screws"
+        vdir = [None if d is None else WholeDigest.from_json(salt, f"{ctx}|vdir{i}", q, d)
+                for i, d in enumerate(b["vdir"])]
+        return DigestScrews(EntryDigests.from_json(salt, ctx + "|M", q, b["M"]),
+                            EntryDigests.from_json(salt, ctx + "|S", q, b["S"]), vdir)
+
+
+# =========================================================================== build (instructor side)
+
+def plan_release(nb) -> list:
+    """The checks of a release notebook (``nbformat`` node or dict) as the test cells state them.
+
+    Runs, in a fresh namespace, the locked code cells that are neither solutions nor the setup
+    cell (tagged ``setup``), with every check recording instead of running
+    (:data:`labkit.grading.checks.planning`). Returns the :class:`~labkit.grading.checks.Planned`
+    checks in cell order. ValueError names a cell that fails or draws hidden configurations.
+    """
+    from labkit.grading import checks
+    from labkit.grading.rules import python_source
+
+    ns: dict = {"__name__": "__main__"}
+    out: list = []
+    token = checks.planning.set(out)
+    try:
+        for cell in nb["cells"]:
+            meta = (cell.get("metadata") or {}).get("nbgrader") or {}
+            tags = (cell.get("metadata") or {}).get("tags") or []
+            if cell.get("cell_type") != "code" or meta.get("solution") or not meta.get("locked") or "setup" in tags:
+                continue
+            gid = meta.get("grade_id", "?")
+            source = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
+            before = len(out)
+            try:
+                exec(compile(python_source(source), f"<cell {gid}>", "exec"), ns)  # noqa: S102 - course code
+            except Exception as exc:
+                raise ValueError(f"cell {gid!r} of the release notebook failed while its expected data was "
+                                 f"built: {type(exc).__name__}: {exc}") from exc
+            for planned in out[before:]:
+                if any(c.hidden for c in planned.cases):
+                    raise ValueError(f"test cell {gid!r} of the release notebook draws hidden configurations: "
+                                     "they belong between ### BEGIN HIDDEN TESTS and ### END HIDDEN TESTS")
+    finally:
+        checks.planning.reset(token)
+    return out
+
+
+def _case_block(salt: bytes, name: str, kind: str, problem, cases) -> dict:
+    """The digests of one named pose/Jacobian check at its visible cases."""
+    q = BIN_FACTOR * problem.tol
+    ctx = f"{name}|{kind}"
+    out, values = {}, []
+    for case in cases:
+        answer = problem.answer(case)
+        x = answer.value
+        values.append(x)
+        key = case_key(salt, ctx, case.args[0])
+        base = f"{ctx}|{key}"
+        mistakes = []
+        for m in problem.mistakes:
+            try:
+                with np.errstate(all="ignore"):
+                    alt = np.asarray(m.value(*case.args), dtype=float)
+            except Exception:
+                continue
+            # A mistake that gives the right answer here cannot explain a wrong one.
+            if alt.shape != x.shape or not np.all(np.isfinite(alt)) or np.max(np.abs(alt - x)) <= 3 * problem.tol:
+                continue
+            sig = WholeDigest.make(salt, f"{base}|{m.key}", q, alt)
+            mistakes.append({"key": m.key, "advice": m.advice, **sig.to_json()})
+        out[key] = {"value": EntryDigests.make(salt, base + "|value", q, x).to_json(), "mistakes": mistakes}
+    varies = any(np.max(np.abs(v - values[0])) > problem.tol for v in values[1:])
+    return {"salt": salt.hex(), "tol": problem.tol, "q": q, "varies": bool(varies), "cases": out}
+
+
+def _screws_block(salt: bytes, name: str, problem) -> dict:
+    chain, tol = problem.chain, problem.tol
+    q, ctx = BIN_FACTOR * tol, f"{name}|screws"
+    S = np.asarray(chain.S_list, dtype=float)
+    vdir = []
+    for i in range(S.shape[1]):
+        v = S[3:, i]
+        norm = float(np.linalg.norm(v))
+        vdir.append(None if norm <= tol else WholeDigest.make(salt, f"{ctx}|vdir{i}", q, v / norm).to_json())
+    return {"salt": salt.hex(), "tol": tol, "q": q,
+            "M": EntryDigests.make(salt, ctx + "|M", q, chain.M).to_json(),
+            "S": EntryDigests.make(salt, ctx + "|S", q, S).to_json(), "vdir": vdir}
+
+
+def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None) -> Path | None:
+    """(Re)write the expected data of ``assignment`` from its release notebooks.
+
+    Reads ``<course_root>/release/<assignment>/*.ipynb`` (run nbgrader's
+    ``generate_assignment`` first), plans their visible checks (:func:`plan_release`) and,
+    for every check whose reference is named by string, stores the digests described in
+    the module docstring in ``<out_dir>/<assignment>.json`` (default :data:`DATA_DIR`).
+    Needs the answer key. Returns the file, or None (and removes an old file) when no
+    test cell names a reference. A rebuild keeps the file's salt, so an unchanged
+    assignment gives the same bytes.
+    """
+    import nbformat
+
+    from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
+
+    if answer_key() is None:
+        raise RuntimeError("building expected data needs the answer key (labkit.grading.answers), which "
+                           "is only in the instructor's repository")
+    if not isinstance(assignment, str) or not assignment or "/" in assignment or assignment.startswith("."):
+        raise ValueError(f"assignment must be an assignment folder's name, got {assignment!r}")
+    release = Path(course_root) / "release" / assignment
+    notebooks = sorted(release.glob("*.ipynb"))
+    if not notebooks:
+        raise FileNotFoundError(f"no release notebooks in {release}: run the course's release command "
+                                "(nbgrader generate_assignment) first")
+    folder = Path(out_dir) if out_dir is not None else DATA_DIR
+    path = folder / f"{assignment}.json"
+    salt = os.urandom(16)
+    if path.is_file():
+        try:
+            salt = bytes.fromhex(json.loads(path.read_text(encoding="utf-8"))["salt"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+
+    grouped: dict[tuple, list] = {}
+    titles: dict[str, tuple[str, int]] = {}
+    for nb_path in notebooks:
+        for planned in plan_release(nbformat.read(str(nb_path), as_version=4)):
+            problem = planned.problem
+            name = getattr(problem, "reference_name", None)
+            if name is None:
+                continue
+            kind = {PoseProblem: "pose", JacobianProblem: "jacobian", ScrewsProblem: "screws"}.get(type(problem))
+            if kind is None:
+                raise ValueError(f"reference {name!r} is used by a {type(problem).__name__}, which has no "
+                                 "expected data")
+            titles[name] = (problem.name if kind != "screws" else problem.chain.name,
+                            problem.n if kind != "screws" else problem.chain.n)
+            entry = grouped.setdefault((name, kind, problem.tol), [problem, {}])
+            for case in planned.cases:
+                entry[1][tuple(np.asarray(case.args[0] if case.args else (), dtype=float).round(12))] = case
+
+    refs: dict = {}
+    for (name, kind, tol), (problem, cases) in sorted(grouped.items(), key=lambda kv: kv[0]):
+        ref = refs.setdefault(name, {"title": titles[name][0], "n": titles[name][1]})
+        if kind in ref:
+            raise ValueError(f"reference {name!r} is checked as a {kind} with two tolerances; use one")
+        ref[kind] = (_screws_block(salt, name, problem) if kind == "screws"
+                     else _case_block(salt, name, kind, problem, list(cases.values())))
+    if not refs:
+        if path.is_file():
+            path.unlink()
+        return None
+    data = {"format": FORMAT, "assignment": assignment, "salt": salt.hex(),
+            "about": "Expected results of the visible graded checks as salted digests (labkit.grading.expected); "
+                     "generated at release time, do not edit.",
+            "references": refs}
+    folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(data, indent=1, sort_keys=True) + "\n"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def _default_course_root() -> Path:
+    return Path(__file__).resolve().parents[2] / "notebooks"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m labkit.grading.expected",
+                                     description="Build the expected data of an assignment's visible checks.")
+    parser.add_argument("command", choices=["build"])
+    parser.add_argument("--assignment", required=True, help="the assignment folder under release/")
+    parser.add_argument("--course", default=None,
+                        help="the course root (with release/; default: notebooks/ of this checkout)")
+    args = parser.parse_args(argv)
+    root = Path(args.course) if args.course else _default_course_root()
+    try:
+        path = build(root, args.assignment)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"expected data of {args.assignment}: {path}" if path else
+          f"{args.assignment}: no test cell names a reference; no expected data needed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
