@@ -594,6 +594,12 @@ def test_ur5e_frame_as_the_grader_plans_it(ur5e):
     site = problem.with_frame("attachment_site")  # the value harvested from the graded kernel
     assert site.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
     assert not problem.with_frame("wrist_3_link").judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
+    # A grader holding only the notebook's text reads the literal assignment, nothing computed.
+    from labkit.grading.problems import stated_frame
+
+    assert stated_frame(["x = 1", 'P2_FRAME = "wrist_3_link"', "def f():\n    P2_FRAME = 'no'\n"]) == "wrist_3_link"
+    assert stated_frame(['P2_FRAME = "a"', "P2_FRAME = 'attachment' + '_site'"]) is None
+    assert stated_frame(["%matplotlib inline\nP2_FRAME: str = 'attachment_site'", "(("]) == "attachment_site"
     for bad in ("base", "", None, ["attachment_site"], "x" * 500):
         with pytest.raises(ValueError, match="the choices") as info:
             problem.with_frame(bad)

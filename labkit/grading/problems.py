@@ -42,7 +42,7 @@ from labkit.grading.runner import Call, Returned
 
 __all__ = ["Case", "Mistake", "Verdict", "Problem", "ArrayProblem", "PoseProblem", "JacobianProblem",
            "ScrewsProblem", "ValueAnswer", "ValueScrews", "FrameReference", "SiteReference", "ModelFrame",
-           "menagerie_site", "model_frame",
+           "menagerie_site", "model_frame", "stated_frame",
            "POSE_TOL", "JACOBIAN_TOL"]
 
 #: Pose checks pass when every entry of T is within this of the reference (translation in m).
@@ -1007,6 +1007,32 @@ class ModelFrame:
                 f"returns; the choices: {self.choices_text()}.")
         return FrameReference(self._model, name, self.model_name, kind="site" if name in sites else "body",
                               chosen_by=self.frame_var)
+
+
+def stated_frame(sources: Sequence[str], frame_var: str = "P2_FRAME") -> str | None:
+    """The frame name a notebook states by a literal assignment ``frame_var = "<name>"`` at the
+    top level of one of its code cells (the last one wins), read without running anything;
+    None when there is none. For a grader that has the cells' text but not the kernel."""
+    import ast
+
+    from labkit.grading.rules import python_source
+
+    found = None
+    for src in sources:
+        try:
+            tree = ast.parse(python_source(src))
+        except SyntaxError:
+            continue
+        for stmt in tree.body:
+            value = None
+            if isinstance(stmt, ast.Assign) and any(isinstance(t, ast.Name) and t.id == frame_var
+                                                    for t in stmt.targets):
+                value = stmt.value
+            elif isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name) and stmt.target.id == frame_var:
+                value = stmt.value
+            if value is not None:
+                found = value.value if isinstance(value, ast.Constant) and isinstance(value.value, str) else None
+    return found
 
 
 def model_frame(model_name: str, frame_var: str = "P2_FRAME", namespace: dict | None = None) -> ModelFrame:
