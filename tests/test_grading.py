@@ -589,8 +589,12 @@ def test_ur5e_frame_as_the_grader_plans_it(ur5e):
     problem = recorded[0].problem
     assert problem.frame_var == "P2_FRAME" and recorded[0].cases[0].label == "a"
     calls = run_calls(_ur5e_fn(ur5e), [c.args for c in recorded[0].cases])
+    # Until the grader gives it the student's frame (with_frame), the problem judges nothing.
+    unbound = problem.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15)
+    assert not unbound.ok and "did not learn which frame" in unbound.message and "P2_FRAME" in unbound.message
+    assert problem.expected(recorded[0].cases[0]) is None
     with pytest.raises(RuntimeError, match="with_frame"):
-        problem.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15)
+        problem.answer(recorded[0].cases[0])
     site = problem.with_frame("attachment_site")  # the value harvested from the graded kernel
     assert site.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
     assert not problem.with_frame("wrist_3_link").judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok

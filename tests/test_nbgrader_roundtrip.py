@@ -67,7 +67,7 @@ def test_committed_release_has_no_solutions_hidden_tests_or_outputs():
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert all(not c.outputs and c.execution_count is None for c in code)
     stubs = sum(c.source.count("raise NotImplementedError()") for c in code)
-    assert stubs == 5  # screws_6r, fk_6r_poe, the UR5e model cell, fk_ur5e_mujoco, jacobian_6r_space
+    assert stubs == 6  # screws_6r, fk_6r_poe, the UR5e model cell, fk_ur5e_mujoco, P2_FRAME, jacobian_6r_space
     points = {c.metadata["nbgrader"]["grade_id"]: c.metadata["nbgrader"]["points"]
               for c in code if c.metadata.get("nbgrader", {}).get("grade")}
     assert points == {"p1_screws": 2, "p1_visible": 2, "p1_hidden": 6, "p2_visible": 4, "p2_hidden": 6,

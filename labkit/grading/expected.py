@@ -425,7 +425,10 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
     Reads ``<course_root>/release/<assignment>/*.ipynb`` (run nbgrader's
     ``generate_assignment`` first), plans their visible checks (:func:`plan_release`) and,
     for every check whose reference is named by string, stores the digests described in
-    the module docstring in ``<out_dir>/<assignment>.json`` (default :data:`DATA_DIR`).
+    the module docstring in ``<out_dir>/<assignment>.json``. ``out_dir`` defaults to
+    :data:`DATA_DIR` (the package data a student's labkit is installed with) for the
+    course of this checkout (its ``notebooks/``), and to ``<course_root>/expected_data``
+    for a course elsewhere (a copy in a temporary folder must not rewrite the package).
     Needs the answer key. Returns the file, or None (and removes an old file) when no
     test cell names a reference. A rebuild keeps the file's salt, so an unchanged
     assignment gives the same bytes.
@@ -444,7 +447,12 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
     if not notebooks:
         raise FileNotFoundError(f"no release notebooks in {release}: run the course's release command "
                                 "(nbgrader generate_assignment) first")
-    folder = Path(out_dir) if out_dir is not None else DATA_DIR
+    if out_dir is not None:
+        folder = Path(out_dir)
+    elif Path(course_root).resolve() == _default_course_root():
+        folder = DATA_DIR
+    else:
+        folder = Path(course_root) / "expected_data"
     path = folder / f"{assignment}.json"
     salt = os.urandom(16)
     if path.is_file():

@@ -507,6 +507,26 @@ class PoseProblem(ArrayProblem):
         problem.reference_name = self.reference_name
         return problem
 
+    def expected(self, case):
+        """The reference's pose at ``case``; for a frame the student names and not chosen yet
+        (:meth:`with_frame`), None: the model is loaded, the frame is not known."""
+        if self.model_frame is not None:
+            return None
+        return super().expected(case)
+
+    def judge(self, name, cases, calls, timeout, budget, echo: bool = False) -> Verdict:
+        if self.model_frame is not None:   # the grader did not learn the frame: nothing to compare with
+            var = self.frame_var
+            note = (f"{name} was not judged: the grader did not learn which frame it returns the pose of. Set "
+                    f"{var} to the frame's name, a str such as {var} = \"attachment_site\", in the solution "
+                    f"cell, and run the notebook from top to bottom. The choices: {self.model_frame.choices_text()}.")
+            problems = [fb.call_problem(c, name, timeout, budget, echo=echo and not case.hidden)
+                        for case, c in zip(cases, calls)]
+            if all(problems):   # nothing came back to compare anyway (not written, raised, ...): say it first
+                note = problems[0] + "\n\n" + note
+            return Verdict(False, note, [False] * len(cases))
+        return super().judge(name, cases, calls, timeout, budget, echo)
+
     def answer(self, case):
         if self.model_frame is not None:
             raise RuntimeError(f"the frame is not chosen yet: build the problem for the value of "
