@@ -565,6 +565,13 @@ def test_ur5e_frame_named_by_the_student(ur5e, capsys):
                            reference=grading.model_frame("universal_robots_ur5e", frame_var="P2_TEST_FRAME"))
     finally:
         del globals()["P2_TEST_FRAME"]
+    # Not set: said after what else is wrong with the function (here: nothing, it runs).
+    def not_written(theta):
+        raise NotImplementedError()
+
+    unset = grading.model_frame("universal_robots_ur5e", namespace={}, **frame)
+    msg = fails_with(grading.check_pose, not_written, configs=ABC, reference=unset)
+    assert msg.startswith("not_written is not written yet") and "P2_FRAME is not set" in msg
     # Not set, not a name, or a frame the joints do not move (it would make the problem trivial).
     for ns, pattern in [({}, "P2_FRAME is not set"), ({"P2_FRAME": 3}, "P2_FRAME = a int does not name"),
                         ({"P2_FRAME": "flange"}, "P2_FRAME = 'flange' does not name a frame"),

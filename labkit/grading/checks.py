@@ -224,10 +224,11 @@ def _frame_problem(reference: ModelFrame, tol) -> PoseProblem:
     if planning.get() is not None:
         return problem
     var = reference.frame_var
-    if not reference.is_set:
-        raise CheckFailed(f"{var} is not set. In the solution cell, state which frame your function returns "
-                          f"the pose of, e.g. {var} = \"attachment_site\", and run that cell; the choices: "
-                          f"{reference.choices_text()}.")
+    if not reference.is_set:   # the function still runs: "not written yet" comes first when it is not
+        problem.unbound_note = (f"{var} is not set. In the solution cell, state which frame your function "
+                                f"returns the pose of, e.g. {var} = \"attachment_site\", and run that cell; "
+                                f"the choices: {reference.choices_text()}.")
+        return problem
     try:
         return problem.with_frame(reference.chosen)
     except ValueError as exc:

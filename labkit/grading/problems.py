@@ -477,6 +477,8 @@ class PoseProblem(ArrayProblem):
         self.frame: FrameReference | None = None
         self.model_frame: ModelFrame | None = None
         self.frame_var: str | None = None
+        #: What a judgement without a chosen frame says (default: the grader's words).
+        self.unbound_note = ""
         if isinstance(reference, Chain):
             super().__init__(reference.fk, reference.n, tol, reference.name,
                              functools.partial(chain_pose_mistakes, reference))
@@ -515,11 +517,12 @@ class PoseProblem(ArrayProblem):
         return super().expected(case)
 
     def judge(self, name, cases, calls, timeout, budget, echo: bool = False) -> Verdict:
-        if self.model_frame is not None:   # the grader did not learn the frame: nothing to compare with
+        if self.model_frame is not None:   # no frame known: nothing to compare with
             var = self.frame_var
-            note = (f"{name} was not judged: the grader did not learn which frame it returns the pose of. Set "
-                    f"{var} to the frame's name, a str such as {var} = \"attachment_site\", in the solution "
-                    f"cell, and run the notebook from top to bottom. The choices: {self.model_frame.choices_text()}.")
+            note = self.unbound_note or (
+                f"{name} was not judged: the grader did not learn which frame it returns the pose of. Set "
+                f"{var} to the frame's name, a str such as {var} = \"attachment_site\", in the solution "
+                f"cell, and run the notebook from top to bottom. The choices: {self.model_frame.choices_text()}.")
             problems = [fb.call_problem(c, name, timeout, budget, echo=echo and not case.hidden)
                         for case, c in zip(cases, calls)]
             if all(problems):   # nothing came back to compare anyway (not written, raised, ...): say it first
