@@ -541,23 +541,25 @@ def test_hidden_feedback_shows_no_configuration_no_output_and_no_message(plan, t
         for leak in (f"{theta[0]:.4f}", f"{theta[0]!r}"[:8], secret_text, "I was called", "Leak_", str(theta.tolist())[:12]):
             assert leak not in msg, (sign, leak, msg)
         if sign == "raised":
-            assert "line 3" in msg  # where, still; never what
-    # A visible test keeps the student's own exception message: the configuration is public.
+            assert "raised Exception" in msg  # that it raised, never what
+    # Nor does a visible test's: the student's own kernel shows the message, the grader's
+    # feedback only that the function raised.
     write_all(tmp_path, plan, dict(ANSWERS, fk=lambda theta: {"status": "raised", "exc_type": "ValueError",
                                                               "exc_message": "my own words"}))
     nb = submission()
     judge_notebook(nb, plan, str(tmp_path))
-    assert "my own words" in text_of(cell_of(nb, "p1_visible"))
+    msg = text_of(cell_of(nb, "p1_visible"))
+    assert "ValueError" in msg and "my own words" not in msg
 
 
 def test_a_reference_the_test_cell_leaves_behind_is_not_the_students_to_use(tmp_path):
     nb = instructor_notebook()
     for c in nb.cells:
         if c.metadata.get("nbgrader", {}).get("grade_id") == "p1_visible":
-            c.source = ("from labkit import grading, robots\nARM = robots.six_r()\n"
+            c.source = ("from labkit import grading\nfrom labkit.grading import answers\nARM = answers.six_r()\n"
                         "grading.check_pose('fk', grading.named_configs(TABLE), reference=ARM)\n")
     plan = plan_notebook(nb, SECRET)
-    assert "ARM" in plan.course_names
+    assert {"ARM", "answers", "grading"} <= plan.course_names
     write_all(tmp_path, plan)
     sub = submission(solution=SOLUTION.replace("def fk(theta):", "def fk(theta):\n    return ARM.fk(theta)"))
     for c in sub.cells:

@@ -74,4 +74,11 @@ def _harvest(ns: dict, chk: dict) -> dict:
         calls = [Call("timeout", exc_message="call")] + [Call("skipped") for _ in args[1:]]
     else:
         calls = run_calls(fn, args, timeout=chk["timeout"], budget=chk["budget"], watch=chk["watch"])
-    return {"function": chk["function"], "missing": False, "calls": [c.to_json() for c in calls]}
+    out = {"function": chk["function"], "missing": False, "calls": [c.to_json() for c in calls]}
+    if "frame_var" in chk:  # the frame the student states: a short str, or nothing
+        frame = ns.get(chk["frame_var"])
+        if isinstance(frame, str):
+            out["frame"] = frame[:200]
+        elif frame is not None:
+            out["frame_type"] = type(frame).__name__[:40]
+    return out

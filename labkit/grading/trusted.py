@@ -83,10 +83,15 @@ class Plan:
     def harvest_spec(self) -> dict:
         """What the sandboxed kernel is asked at its end: which functions, which arguments
         (hidden configurations included), the limits, and the course's names to hide."""
-        return {"hide": sorted(self.course_names), "cells": {
-            gid: [{"function": p.function, "args": [[a.tolist() for a in c.args] for c in p.cases],
+        def spec(p: Planned) -> dict:
+            out = {"function": p.function, "args": [[a.tolist() for a in c.args] for c in p.cases],
                    "timeout": p.timeout, "budget": p.budget, "watch": list(p.rules.modules)}
-                  for p in checks] for gid, checks in self.cells.items()}}
+            if getattr(p.problem, "frame_var", None):
+                out["frame_var"] = p.problem.frame_var  # the frame the student states (Problem 2)
+            return out
+
+        return {"hide": sorted(self.course_names),
+                "cells": {gid: [spec(p) for p in checks] for gid, checks in self.cells.items()}}
 
 
 def _source(cell) -> str:
@@ -339,12 +344,16 @@ def judge_notebook(nb, plan: Plan, results_dir: str) -> dict:
                     why = _missing(planned.function, broken, cells, plan) or why
                 verdicts.append(Verdict(False, why))
                 continue
+            problem, why = _bound_problem(planned, entry)
+            if problem is None:
+                verdicts.append(Verdict(False, why))
+                continue
             cases = planned.cases
             calls = [_quiet(c, hidden) for c in calls]
             if hidden:
                 cases = [dataclasses.replace(c, text=f"hidden configuration {n + 1}") for n, c in enumerate(cases)]
             found = violations(student_code, planned.function, planned.rules, graded, plan.course_names)
-            verdicts.append(decide(planned.problem, planned.function, cases, calls, found,
+            verdicts.append(decide(problem, planned.function, cases, calls, found,
                                    planned.rules, planned.timeout, planned.budget))
         passed = all(v.ok for v in verdicts)
         kernel_passed = _kernel_passed(cell) if cell is not None else None
@@ -365,6 +374,26 @@ def judge_notebook(nb, plan: Plan, results_dir: str) -> dict:
     if broken:
         report["syntax_errors"] = [{"cell": e.index + 1, "line": e.line, "message": e.message} for e in broken]
     return report
+
+
+def _bound_problem(planned: Planned, entry: dict):
+    """The problem to judge by: for a frame the student names (``frame_var``), the problem on
+    the frame the harvest read from the kernel; ``(None, why)`` when that is no valid frame."""
+    var = getattr(planned.problem, "frame_var", None)
+    if not var:
+        return planned.problem, ""
+    frame = entry.get("frame")
+    if not isinstance(frame, str) and isinstance(entry.get("frame_type"), str):
+        return None, (f"{planned.function} was not judged: {var} is a {entry['frame_type'][:40]}, not the name "
+                      f"of a frame. Set it to a str, e.g. {var} = \"attachment_site\".")
+    if not isinstance(frame, str):
+        return None, (f"{planned.function} was not judged: {var} is not set when your notebook ends. Set it to "
+                      f"the name of the frame your function returns the pose of, e.g. {var} = \"attachment_site\", "
+                      "in the solution cell, and run the notebook top to bottom.")
+    try:
+        return planned.problem.with_frame(frame), ""
+    except ValueError as exc:
+        return None, str(exc)
 
 
 def _missing(function: str, broken: list[SyntaxProblem], cells, plan: Plan) -> str:
