@@ -250,9 +250,10 @@ def test_correct_numbers_pass(plan, tmp_path):
     assert report["flags"] == []
     for gid, points in POINTS.items():
         entry = report["cells"][gid]
+        own = None if gid == "p1_hidden" else True  # a hidden test's own run is no verdict
         assert {k: entry[k] for k in ("points", "max_points", "passed", "notebook_passed", "agree",
                                       "notebook_output")} == {
-            "points": points, "max_points": points, "passed": True, "notebook_passed": True, "agree": True,
+            "points": points, "max_points": points, "passed": True, "notebook_passed": own, "agree": True,
             "notebook_output": f"{gid}: correct\n"}
     outputs = cell_of(nb, "p1_hidden").outputs
     assert [o.output_type for o in outputs] == ["stream"]
@@ -272,10 +273,13 @@ def test_wrong_numbers_fail_with_the_feedback(plan, tmp_path):
     [error] = [o for o in hidden_cell.outputs if o.output_type == "error"]
     assert error.ename == "AssertionError" and "converted from degrees to radians" in error.evalue
     assert "jac: correct" in text_of(hidden_cell)  # the check that passed still says so
-    # The notebook's own run said these passed: the disagreement is flagged, and said.
-    assert report["flags"] == ["p1_visible", "p1_hidden"]
-    assert not report["cells"]["p1_hidden"]["agree"]
-    assert error.evalue.startswith("(Your notebook's own run of this test passed")
+    # The notebook's own run said the visible test passed: the disagreement is flagged, and said.
+    # Its own run of a hidden test is no verdict (it never sees the grader's draw).
+    assert report["flags"] == ["p1_visible"]
+    visible_error = next(o for o in cell_of(nb, "p1_visible").outputs if o.output_type == "error")
+    assert visible_error.evalue.startswith("(Your notebook's own run of this test passed")
+    assert report["cells"]["p1_hidden"]["notebook_passed"] is None and report["cells"]["p1_hidden"]["agree"]
+    assert not error.evalue.startswith("(Your notebook's own run")
     nbformat.validate(nb)
 
 
@@ -283,7 +287,7 @@ def test_a_notebook_that_failed_its_own_test_but_is_right_is_flagged(plan, tmp_p
     write_all(tmp_path, plan)
     report = judge_notebook(submission(passed=False), plan, str(tmp_path))
     assert report["score"] == report["max_score"]
-    assert set(report["flags"]) == set(POINTS)
+    assert set(report["flags"]) == set(POINTS) - {"p1_hidden"}
     assert report["cells"]["p1_visible"]["notebook_passed"] is False
     assert report["cells"]["p1_visible"]["notebook_output"] == "AssertionError: fk is wrong"
 

@@ -356,7 +356,9 @@ def judge_notebook(nb, plan: Plan, results_dir: str) -> dict:
             verdicts.append(decide(problem, planned.function, cases, calls, found,
                                    planned.rules, planned.timeout, planned.budget))
         passed = all(v.ok for v in verdicts)
-        kernel_passed = _kernel_passed(cell) if cell is not None else None
+        # A notebook cannot judge hidden configurations itself (its kernel holds no answer key
+        # and never sees the grader's draw): its own run of a hidden test is no verdict.
+        kernel_passed = _kernel_passed(cell) if cell is not None and not hidden else None
         points = plan.points.get(gid, 0.0)
         entry = {"points": points if passed else 0.0, "max_points": points, "passed": passed,
                  "notebook_passed": kernel_passed, "agree": kernel_passed is None or passed == kernel_passed,
