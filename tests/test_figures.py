@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -89,3 +90,102 @@ def test_figure_script_draws_every_figure(tmp_path):
     assert sorted(p.name for p in written) == sorted(f"{n}.png" for n in _script().FIGURES)
     for png in written:
         assert png.read_bytes().startswith(PNG_MAGIC)
+
+
+def _first_markdown_with(nb: dict, name: str) -> dict:
+    return next(c for c in nb["cells"] if c["cell_type"] == "markdown" and f"attachment:{name}" in "".join(c["source"]))
+
+
+def test_attach_by_name_refreshes_only_that_figure_in_the_notebooks_given(tmp_path, capsys):
+    import json
+
+    script = _script()
+    script.ROOT = tmp_path
+    source = REPO / "notebooks" / "source" / "lab2" / "01_poe_forward_kinematics.ipynb"
+    nb = json.loads(source.read_text(encoding="utf-8"))
+    stale = base64.b64encode(PNG_MAGIC + b"stale").decode("ascii")
+    for name in ("so101_frames.png", "three_r_home.png"):
+        _first_markdown_with(nb, name)["attachments"][name]["image/png"] = stale
+    copy, other = tmp_path / "a.ipynb", tmp_path / "b.ipynb"
+    for path in (copy, other):
+        path.write_text(json.dumps(nb, indent=1, sort_keys=True, ensure_ascii=False) + "\n", encoding="utf-8")
+
+    assert script.main(["attach", "so101_frames", "--notebook", str(copy)]) == 0
+    refreshed = json.loads(copy.read_text(encoding="utf-8"))
+    shown = _first_markdown_with(refreshed, "so101_frames.png")["attachments"]["so101_frames.png"]["image/png"]
+    assert base64.b64decode(shown) == (FIGURES / "so101_frames.png").read_bytes()
+    # the figure not named and the notebook not given are left alone
+    assert _first_markdown_with(refreshed, "three_r_home.png")["attachments"]["three_r_home.png"]["image/png"] == stale
+    assert json.loads(other.read_text(encoding="utf-8")) == nb
+    assert "attached figures in" in capsys.readouterr().out
+    # a second run changes nothing
+    assert script.attach([copy], FIGURES, names=["so101_frames.png"]) == 0
+
+
+def test_attach_rejects_an_unknown_figure_or_a_missing_notebook(tmp_path):
+    script = _script()
+    with pytest.raises(SystemExit, match="unknown figure.*six_r_hom\\b"):
+        script.main(["attach", "six_r_hom", "--notebook", str(NOTEBOOKS[0])])
+    with pytest.raises(SystemExit, match="does not exist"):
+        script.main(["attach", "six_r_home", "--notebook", str(tmp_path / "missing.ipynb")])
+
+
+def test_six_r_chain_comes_from_the_answer_key_when_installed(monkeypatch):
+    import sys
+    import types
+
+    from labkit.chain import Chain
+
+    script = _script()
+    chain = script._six_r()
+    assert isinstance(chain, Chain) and chain.n == 6
+    key = types.ModuleType("labkit.grading.answers")
+    key.six_r = lambda: "the answer key's chain"
+    monkeypatch.setitem(sys.modules, "labkit.grading.answers", key)
+    assert script._six_r() == "the answer key's chain"
+    monkeypatch.setitem(sys.modules, "labkit.grading.answers", None)     # not installed
+    import labkit.robots
+    if hasattr(labkit.robots, "six_r"):
+        assert np.allclose(script._six_r().S_list, labkit.robots.six_r().S_list)
+
+
+def test_six_r_top_view_is_a_right_handed_view_from_above_drawn_from_the_chain():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    script = _script()
+    # right x up on the page = +z towards the reader: the view is not a mirror image, so
+    # an arrow's side (+x or -x) reads the same as in space
+    assert np.allclose(np.cross(*script.TOP_VIEW), [0, 0, 1])
+    chain = script._six_r()
+    fig, ax = plt.subplots()
+    try:
+        arrows = script._top_view(ax, chain, script.SIX_R_POINTS, script.SIX_R_SHIFTS, 0.45, 0.5)
+    finally:
+        plt.close(fig)
+    directions = chain.joint_frames(np.zeros(6))[:, 1]
+    assert set(arrows) == set(range(1, 7))
+    for joint, drawn in arrows.items():
+        w = directions[joint - 1]
+        if isinstance(drawn, int):                      # seen end-on: out of (+1) or into the page
+            assert np.allclose(w, [0, 0, drawn])
+        else:
+            start, tip = drawn
+            assert np.allclose((tip - start) / np.linalg.norm(tip - start), script.TOP_VIEW @ w)
+
+
+def test_six_r_figure_shows_no_screw_numbers(tmp_path, monkeypatch):
+    script = _script()
+    figures = []
+    monkeypatch.setattr(script, "_save_png", lambda fig, path: figures.append(fig) or path)
+    script.six_r_home(tmp_path, fast=True)
+    (fig,) = figures
+    assert len(fig.axes) == 2, "the 3-D drawing and its top view"
+    allowed = re.compile(r"[1-6]|L|\$[xyz]_\{?[sb]\}?\$|\$\\\{[sb]\\\}\$")
+    for ax in fig.axes:
+        for text in ax.texts:
+            label = text.get_text()
+            assert label == "" or allowed.fullmatch(label), f"unexpected label {label!r} in the figure"
+    for text in fig.texts:
+        assert not re.search(r"\\omega|\\mathcal|S_|v_|\[", text.get_text()), text.get_text()

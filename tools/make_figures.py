@@ -151,7 +151,12 @@ def _six_r():
     return six_r()
 
 
-def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_offsets=None) -> None:
+#: World vector -> (right, up) on the page of the top view: y to the right, x down, so +z
+#: points at the reader (a right-handed view from above, not a mirror image).
+TOP_VIEW = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+
+def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_offsets=None) -> dict:
     """Orthographic view of ``chain`` at home from above (+z_s towards the reader) in 2-D ``ax``.
 
     Drawn from the chain itself, like the 3-D view: joint points ``points`` (n, 3) and the
@@ -159,7 +164,8 @@ def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_
     view from +z). An axis along +z is a dot in a circle (out of the page), along -z a
     cross. ``arrow_shift`` as in :func:`labkit.plot.plot_schematic` (in arrow lengths),
     ``arrow_length`` and ``frame_length`` in metres; ``label_offsets``: ``{joint number:
-    (right, up)}`` moves a joint number on the page (m).
+    (right, up)}`` moves a joint number on the page (m). Returns ``{joint number: (start,
+    tip)}`` of the arrows on the page, or ``{joint number: +1 or -1}`` for an axis seen end-on.
     """
     from matplotlib.patches import Circle
 
@@ -168,7 +174,7 @@ def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_
     colors = plot.SCHEMATIC_COLORS
 
     def page(v):                     # world vector -> (right, up) on the page
-        return np.array([v[1], -v[0]])
+        return TOP_VIEW @ np.asarray(v, dtype=float)
 
     jf = chain.joint_frames(np.zeros(chain.n))
     T_ee = chain.fk(np.zeros(chain.n))
@@ -188,7 +194,7 @@ def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_
         return np.asarray((label_offsets or {}).get(i + 1, (0.0, 0.0)), dtype=float)
 
     head = dict(arrowstyle="-|>", lw=2.0, shrinkA=0, shrinkB=0, mutation_scale=12)
-    for T, sub, label_at in ((np.eye(4), "s", (-0.13, -0.13)), (T_ee, "b", (-0.13, -0.13))):
+    for T, sub in ((np.eye(4), "s"), (T_ee, "b")):
         o = page(T[:3, 3])
         for k, color in enumerate(plot.AXIS_COLORS):
             d = T[:3, k]
@@ -202,19 +208,21 @@ def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_
             ax.annotate("", xy=tip, xytext=o, arrowprops=dict(head, color=color), zorder=2)
             ax.text(*(o + 1.25 * frame_length * page(d)), f"${'xyz'[k]}_{sub}$", color=color,
                     fontsize=11, ha="center", va="center")
-        ax.text(*(o + np.array(label_at)), f"$\\{{{sub}\\}}$", fontsize=12,
-                ha="right" if label_at[0] < 0 else "left", va="top")
+        ax.text(*(o - 0.13), f"$\\{{{sub}\\}}$", fontsize=12, ha="right", va="top")
 
+    arrows = {}
     for i, (p, (_, d)) in enumerate(zip(pts, jf)):
         d = d / np.linalg.norm(d)
         if np.hypot(*page(d)) < 1e-9:                       # along z: seen end-on
+            arrows[i + 1] = int(np.sign(d[2]))
             out_of_page(page(p), d[2], colors["axis"], 0.1 * frame_length, 4)
-            ax.text(*(page(p) + (-0.17, 0.17) + offset(i)), f"{i + 1}", color=colors["axis"], fontsize=11,
-                    fontweight="bold", ha="center", va="center", zorder=5)
+            ax.text(*(page(p) + (-0.17, 0.17) + offset(i)), f"{i + 1}", color=colors["axis"],
+                    fontsize=11, fontweight="bold", ha="center", va="center", zorder=5)
             continue
         start = page(p) + arrow_shift[i] * arrow_length * page(d)
         tip = start + arrow_length * page(d)
         drawn += [start - 0.5 * arrow_length * page(d), tip + 0.5 * arrow_length * page(d)]
+        arrows[i + 1] = (start, tip)
         ax.annotate("", xy=tip, xytext=start, zorder=4,
                     arrowprops=dict(head, color=colors["axis"], lw=2.2))
         where = (tip + 0.3 * arrow_length * page(d) if arrow_shift[i] >= -0.5
@@ -229,6 +237,14 @@ def _top_view(ax, chain, points, arrow_shift, arrow_length, frame_length, label_
     ax.set_yticks([])
     for spine in ax.spines.values():
         spine.set_color("0.6")
+    return arrows
+
+
+# Joints 1-3 meet at the origin of {s}; 4 and 5 cross the y axis at L and 2L; joint 6 turns
+# about the y axis itself (drawn half way between joint 5 and {b}). Joint 2's arrow lies on
+# the y axis too: it ends well before the joint bodies at the origin.
+SIX_R_POINTS = [(0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 1, 0), (0, 2, 0), (0, 2.5, 0)]
+SIX_R_SHIFTS = [0, -1.85, 0, 0, 0, -0.5]
 
 
 @figure("six_r_home", "the 6R arm of MR Example 4.3 at home: joint axes 1-6, lengths L, {s}, {b}, "
@@ -237,23 +253,19 @@ def six_r_home(out: Path, fast: bool) -> Path:
     from labkit import plot
 
     chain = _six_r()
-    # Joints 1-3 meet at the origin of {s}; 4 and 5 cross the y axis at L and 2L; joint 6
-    # turns about the y axis itself (drawn half way between joint 5 and {b}). Joint 2's
-    # arrow also lies on the y axis: it ends well before the joints at the origin.
-    points = [(0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 1, 0), (0, 2, 0), (0, 2.5, 0)]
-    shifts = [0, -1.85, 0, 0, 0, -0.5]
-    below = (0, 0, -0.6)
+    points, shifts = SIX_R_POINTS, SIX_R_SHIFTS
+    below, joint_size = (0, 0, -0.6), 0.33
     fig, ax = _figure3d((9.4, 4.8), 60 if fast else 120)
     plot.plot_schematic(
-        chain, ax=ax, joint_points=points, joint_size=0.33, frame_length=0.75,
+        chain, ax=ax, joint_points=points, joint_size=joint_size, frame_length=0.75,
         arrow_shift=shifts,
         label_offsets={1: (0.15, 0, -0.12), 3: (0, 0, 0.12), 6: (0, -0.1, 0.25)},
         frame_label_offset=(0.3, -0.35, -0.3), zoom=1.45,
         dimensions=[((0, 0, 0), (0, 1, 0), "L", below), ((0, 1, 0), (0, 2, 0), "L", below),
                     ((0, 2, 0), (0, 3, 0), "L", below)])
     # Joint 2's axis, dotted from its arrow to the joints at the origin.
-    ax.plot([0, 0], [(shifts[1] + 1) * 2 * 0.33, 0], [0, 0], color=plot.SCHEMATIC_COLORS["axis"],
-            lw=1.2, ls=":", zorder=4)
+    ax.plot([0, 0], [(shifts[1] + 1) * 2 * joint_size, 0], [0, 0],
+            color=plot.SCHEMATIC_COLORS["axis"], lw=1.2, ls=":", zorder=4)
     ax.view_init(elev=22, azim=-35)
     inset = fig.add_axes([0.0, 0.5, 0.46, 0.46])
     _top_view(inset, chain, points, shifts, arrow_length=0.45, frame_length=0.5,
