@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
 import dataclasses
 import functools
 import json
@@ -344,10 +345,7 @@ def judge_notebook(nb, plan: Plan, results_dir: str) -> dict:
                     why = _missing(planned.function, broken, cells, plan) or why
                 verdicts.append(Verdict(False, why))
                 continue
-            problem, why = _bound_problem(planned, entry)
-            if problem is None:
-                verdicts.append(Verdict(False, why))
-                continue
+            problem = _bound_problem(planned, entry)
             cases = planned.cases
             calls = [_quiet(c, hidden) for c in calls]
             if hidden:
@@ -380,22 +378,27 @@ def judge_notebook(nb, plan: Plan, results_dir: str) -> dict:
 
 def _bound_problem(planned: Planned, entry: dict):
     """The problem to judge by: for a frame the student names (``frame_var``), the problem on
-    the frame the harvest read from the kernel; ``(None, why)`` when that is no valid frame."""
+    the frame the harvest read from the kernel; where that is no valid frame, the unbound
+    problem, whose verdict says why (after "not written yet" and the like)."""
     var = getattr(planned.problem, "frame_var", None)
     if not var:
-        return planned.problem, ""
+        return planned.problem
     frame = entry.get("frame")
-    if not isinstance(frame, str) and isinstance(entry.get("frame_type"), str):
-        return None, (f"{planned.function} was not judged: {var} is a {entry['frame_type'][:40]}, not the name "
-                      f"of a frame. Set it to a str, e.g. {var} = \"attachment_site\".")
-    if not isinstance(frame, str):
-        return None, (f"{planned.function} was not judged: {var} is not set when your notebook ends. Set it to "
-                      f"the name of the frame your function returns the pose of, e.g. {var} = \"attachment_site\", "
-                      "in the solution cell, and run the notebook top to bottom.")
-    try:
-        return planned.problem.with_frame(frame), ""
-    except ValueError as exc:
-        return None, str(exc)
+    if isinstance(frame, str):
+        try:
+            return planned.problem.with_frame(frame)
+        except ValueError as exc:
+            why = str(exc)
+    elif isinstance(entry.get("frame_type"), str):
+        why = (f"{planned.function} was not judged: {var} is a {entry['frame_type'][:40]}, not the name of a "
+               f"frame. Set it to a str, e.g. {var} = \"attachment_site\".")
+    else:
+        why = (f"{planned.function} was not judged: {var} is not set when your notebook ends. Set it to the "
+               f"name of the frame your function returns the pose of, e.g. {var} = \"attachment_site\", in "
+               "the solution cell, and run the notebook top to bottom.")
+    unbound = copy.copy(planned.problem)
+    unbound.unbound_note = why
+    return unbound
 
 
 def _missing(function: str, broken: list[SyntaxProblem], cells, plan: Plan) -> str:
