@@ -3,9 +3,8 @@
 MuJoCo binds its OpenGL context type from ``MUJOCO_GL`` at ``import mujoco``: an unknown
 value makes the import raise, a missing library makes rendering fail. Every labkit module
 that imports ``mujoco`` first calls :func:`ensure_configured`, which decides once per
-process by letting MuJoCo itself try each candidate in a child process (set ``MUJOCO_GL``,
-``import mujoco``, render one 8x8 frame with ``mujoco.Renderer``, read ``GL_RENDERER``),
-so a broken driver can crash only the child:
+process by letting MuJoCo itself render one frame in a child process
+(:mod:`labkit.gl_probe`):
 
 * a ``MUJOCO_GL`` the user set is tried as it is, never swapped for another backend. If
   MuJoCo cannot render with it, ``MUJOCO_GL=disable`` is set, so ``import mujoco`` and
@@ -13,83 +12,39 @@ so a broken driver can crash only the child:
   failed, what to install and which backend works here;
 * unset, on Linux: EGL (a GPU driver, or Mesa's llvmpipe), then OSMesa, then with a display
   MuJoCo's default (GLFW); the first that renders goes into ``MUJOCO_GL`` and
-  ``PYOPENGL_PLATFORM``, and if none does rendering raises naming the packages to install.
-  On macOS and Windows MuJoCo's default (CGL, WGL/GLFW) is used untried;
+  ``PYOPENGL_PLATFORM``. On macOS and Windows MuJoCo's default (CGL, WGL) is used untried;
 * ``mujoco`` imported before labkit: its binding is fixed. The environment as it is gets
-  tried, and the error says to import labkit first and restart.
+  tried, and the error says to import labkit first and restart;
+* grading mode (:class:`labkit.mode.Mode`): no probe, rendering off.
 
 Software GL (OSMesa, or a ``GL_RENDERER`` naming llvmpipe and the like) makes
-:func:`is_software` true: the fast render preset. A probe costs about 0.6 s, mostly
-``import mujoco``. Results are kept per process, and one that rendered also on disk
-(``gl-probe.json`` in :func:`labkit.models.cache_dir`, keyed by ``_KEY_VARS``, the Python
-executable, the installed mujoco and the boot), so later processes decide in a few milliseconds.
-Failures are never stored: a library installed after one is found at the next start.
-
-``LABKIT_GL_PROBE_DISABLE``: backends (``egl``, ``osmesa``, comma-separated) to treat as
-missing without trying them; a test hook, and a way past a broken EGL driver.
+:func:`is_software` true: the fast render preset. ``LABKIT_GL_PROBE_DISABLE``: backends
+(``egl``, ``osmesa``, comma-separated) to treat as missing without trying them; a test
+hook, and a way past a broken EGL driver.
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import json
 import os
 import platform
-import subprocess
 import sys
-import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+
+from labkit import gl_probe, mode
+from labkit.gl_probe import ProbeResult
 
 __all__ = ["GLUnavailableError", "ProbeResult", "ensure_configured", "backend", "is_software",
            "renderer", "info", "require", "probe", "install_hint"]
 
 _HEADLESS = ("egl", "osmesa")
-#: GL_RENDERER substrings of CPU rasterisers (Mesa, SwiftShader, Windows' fallback driver).
-_SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swiftshader",
-                       "basic render driver")
 #: The library each headless backend needs, and the Debian/Ubuntu packages that provide it.
 _LIBRARIES = {"egl": ("libEGL", "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"),
               "osmesa": ("libOSMesa", "libosmesa6")}
-_PROBE_TIMEOUT_S = 20.0  # first EGL initialisation on some NVIDIA setups takes seconds
-#: What a probe's outcome depends on besides the Python and mujoco installed (cache key).
-_KEY_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "MUJOCO_EGL_DEVICE_ID", "CUDA_VISIBLE_DEVICES",
-             "DISPLAY", "WAYLAND_DISPLAY", "LD_LIBRARY_PATH")
-#: One 8x8 frame without shadow map or multisampling: the cheapest real render.
-_TINY_MJCF = ('<mujoco><visual><quality shadowsize="0" offsamples="0"/><global offwidth="8" '
-              'offheight="8"/></visual><worldbody><light pos="0 0 1"/><geom size=".1"/>'
-              '</worldbody></mujoco>')
+_probe_cache = gl_probe._memory  # this process's probe results (tests reset it)
 
 
 class GLUnavailableError(RuntimeError):
     """Offscreen rendering is not possible in this process; the message says how to fix it."""
-
-
-@dataclass(frozen=True)
-class ProbeResult:
-    """One frame rendered (``ok``) or not by MuJoCo in a child process.
-
-    ``backend``: MuJoCo's context (``"egl"``, ``"osmesa"``, ``"glfw"``...) or the value
-    tried; ``renderer``/``vendor``/``version``: its GL strings; ``error``/``stage``
-    (``"import"``, ``"disabled"``, ``"render"``): why not; ``cached``: read from disk.
-    """
-
-    backend: str
-    ok: bool
-    renderer: str | None = None
-    vendor: str | None = None
-    version: str | None = None
-    error: str | None = None
-    stage: str | None = None
-    seconds: float = 0.0
-    cached: bool = False
-
-    @property
-    def software(self) -> bool:
-        """True when the context rasterises on the CPU (OSMesa always does)."""
-        r = (self.renderer or "").lower()
-        return self.backend == "osmesa" or any(s in r for s in _SOFTWARE_RENDERERS)
 
 
 @dataclass
@@ -103,107 +58,11 @@ class _State:
 
 
 _state: _State | None = None
-_probe_cache: dict[str, ProbeResult] = {}
-
-
-# --------------------------------------------------------------------------- probing
-
-def _render_here() -> None:
-    """The child: import mujoco as the environment says, render one frame, print one JSON line."""
-    out: dict = {"ok": False}
-    try:
-        import mujoco
-    except Exception as exc:  # noqa: BLE001 - whatever MuJoCo or PyOpenGL raise at import
-        out.update(stage="import", error=f"{type(exc).__name__}: {exc}")
-    else:
-        context = getattr(mujoco, "GLContext", None)  # absent when rendering is switched off
-        name = context.__module__.removeprefix("mujoco.") if context else ""
-        out["backend"] = name if name and "." not in name else None  # not MuJoCo's placeholder
-        try:
-            if context is None:
-                out.update(stage="disabled", error="MuJoCo's rendering is switched off")
-            else:
-                model = mujoco.MjModel.from_xml_string(_TINY_MJCF)
-                data = mujoco.MjData(model)
-                mujoco.mj_forward(model, data)
-                with mujoco.Renderer(model, 8, 8) as r:
-                    r.update_scene(data)
-                    r.render()
-                    from OpenGL import GL  # render() leaves the context current
-                    for key in ("vendor", "renderer", "version"):
-                        raw = GL.glGetString(getattr(GL, f"GL_{key.upper()}"))
-                        out[key] = raw.decode("utf-8", "replace") if raw else None
-                out["ok"] = True
-        except Exception as exc:  # noqa: BLE001 - a failed frame is a result, not a crash
-            out.update(stage="render", error=f"{type(exc).__name__}: {exc}")
-    print(json.dumps(out), flush=True)
-
-
-def _cache_key(env) -> str:
-    spec = importlib.util.find_spec("mujoco")
-    origin = (spec.origin if spec else None) or ""
-    boot = Path("/proc/sys/kernel/random/boot_id")  # Linux: new at every boot
-    try:
-        stamp = os.stat(origin).st_mtime_ns  # changes when mujoco is reinstalled
-    except OSError:
-        stamp = 0
-    parts = [sys.executable, origin, stamp, boot.read_text().strip() if boot.is_file() else "",
-             platform.node(), *(env.get(k) for k in _KEY_VARS)]
-    return hashlib.sha256(repr(parts).encode()).hexdigest()[:24]
-
-
-def _disk() -> tuple[Path, dict]:
-    from labkit.models import cache_dir
-    path = cache_dir() / "gl-probe.json"
-    try:
-        entries = json.loads(path.read_text())
-    except (OSError, ValueError):
-        entries = {}
-    return path, entries if isinstance(entries, dict) else {}
-
-
-def _try(overrides: dict[str, str]) -> ProbeResult:
-    """Let MuJoCo render in a child with this environment plus ``overrides``; cached."""
-    env = {**os.environ, **overrides}
-    key = _cache_key(env)
-    if key in _probe_cache:
-        return _probe_cache[key]
-    path, entries = _disk()
-    try:
-        res = ProbeResult(**{**entries[key], "cached": True})
-    except (KeyError, TypeError):  # not stored, or stored by another labkit version
-        env["PYTHONPATH"] = os.pathsep.join(  # so the child finds this labkit
-            filter(None, [str(Path(__file__).resolve().parents[1]), env.get("PYTHONPATH")]))
-        t = time.perf_counter()
-        try:
-            proc = subprocess.run([sys.executable, "-c", "from labkit.gl import _render_here; "
-                                   "_render_here()"], env=env, capture_output=True, text=True,
-                                  timeout=_PROBE_TIMEOUT_S)
-            lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
-            tail = "".join(f": {x}" for x in proc.stderr.strip().splitlines()[-1:])
-            d = json.loads(lines[-1]) if lines else {
-                "error": f"probe process exited with status {proc.returncode}{tail}"}
-        except (OSError, subprocess.SubprocessError, ValueError) as exc:
-            d = {"error": f"probe process failed: {exc}"}
-        res = ProbeResult(d.get("backend") or env.get("MUJOCO_GL", "").lower() or "default",
-                          bool(d.get("ok")), d.get("renderer"), d.get("vendor"), d.get("version"),
-                          d.get("error"), d.get("stage"), time.perf_counter() - t)
-        if res.ok:  # failures are not stored: a library installed later is found
-            entries = {k: v for k, v in entries.items() if k != key} | {key: asdict(res)}
-            tmp = path.with_name(f"{path.name}.{os.getpid()}")
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp.write_text(json.dumps(dict(list(entries.items())[-32:])))
-                os.replace(tmp, path)  # atomic: a concurrent process never reads half a file
-            except OSError:
-                pass  # a read-only home only costs the next process a probe
-    _probe_cache[key] = res
-    return res
 
 
 def _disabled_probes() -> set[str]:
-    raw = os.environ.get("LABKIT_GL_PROBE_DISABLE", "")
-    names = {x.strip().lower() for x in raw.split(",") if x.strip()}
+    names = {x.strip().lower() for x in os.environ.get("LABKIT_GL_PROBE_DISABLE", "").split(",")
+             if x.strip()}
     if names - set(_HEADLESS):
         raise ValueError(f"LABKIT_GL_PROBE_DISABLE names unknown backend(s) "
                          f"{sorted(names - set(_HEADLESS))}; expected a comma-separated subset "
@@ -220,10 +79,8 @@ def probe(name: str) -> ProbeResult:
         raise ValueError(f"name must be one of {list(_HEADLESS)}, got {name!r}")
     if name in _disabled_probes():
         return ProbeResult(name, False, error="disabled by LABKIT_GL_PROBE_DISABLE")
-    return _try({"MUJOCO_GL": name, "PYOPENGL_PLATFORM": name})
+    return gl_probe.run({"MUJOCO_GL": name, "PYOPENGL_PLATFORM": name})
 
-
-# --------------------------------------------------------------------------- configuration
 
 def install_hint(system: str | None = None) -> str:
     """How to get a working headless OpenGL, as a few lines of text for error messages."""
@@ -251,7 +108,7 @@ def _has_display() -> bool:
 
 def _attempt(st: _State, name: str) -> ProbeResult:
     """Try ``name`` (a headless backend, or ``""``/another value: the environment as it is)."""
-    res = st.probes[name or "default"] = probe(name) if name in _HEADLESS else _try({})
+    res = st.probes[name or "default"] = probe(name) if name in _HEADLESS else gl_probe.run({})
     if res.ok:
         st.backend, st.chosen = res.backend, res
     return res
@@ -261,9 +118,7 @@ def _configure() -> _State:
     raw, late = os.environ.get("MUJOCO_GL"), "mujoco" in sys.modules
     name = (raw or "").strip().lower()
     st = _State(raw if name else None, late)
-    from labkit import mode
-
-    if mode.run_mode() == "grading":  # renders are placeholders there: no probe, no context
+    if mode.run_mode() is mode.Mode.GRADING:  # renders are placeholders there: no probe, no context
         st.reason = "rendering is off while grading (LABKIT_MODE=grading)"
         if not late:
             os.environ["MUJOCO_GL"] = "disable"
@@ -330,7 +185,7 @@ def _reset_for_tests() -> None:
     """Forget the decision and the per-process probe cache (env changes are not undone)."""
     global _state
     _state = None
-    _probe_cache.clear()
+    gl_probe.forget()
 
 
 def backend() -> str | None:

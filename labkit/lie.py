@@ -239,7 +239,11 @@ def log_so3_axis_angle(R):
 
 
 def rotation_angle(R) -> np.ndarray:
-    """Rotation angle in rad, in ``[0, pi]``, of ``R`` (``(..., 3, 3)``), by at
+    """Rotation angle in rad, in ``[0, pi]``, of ``R`` (``(..., 3, 3)``); returns ``(...)``.
+
+    Computed as ``atan2`` of the sine and cosine parts (never ``arccos`` of the trace), so
+    it stays accurate near 0 and near pi.
+
     >>> rotation_angle(rot_x([0.5, -2.0]))           # two rotations at once
     array([ 0.5000,  2.0000])
     """
@@ -271,7 +275,10 @@ def rotation_distance(R1, R2) -> np.ndarray:
 # --------------------------------------------------------------------------- SE(3)
 
 def make_transform(R, p) -> np.ndarray:
-    """``[[R, p], [0, 1]]`` from a rotation ``(..., 3, 3)`` and a position ``(..., 3
+    """``[[R, p], [0, 1]]`` from a rotation ``(..., 3, 3)`` and a position ``(..., 3)``.
+
+    Batch shapes broadcast; returns ``(..., 4, 4)``. ``R`` is checked to be a rotation.
+
     >>> make_transform(rot_z(np.pi / 2), [1, 2, 3])
     array([[ 0.0000, -1.0000,  0.0000,  1.0000],
            [ 1.0000,  0.0000,  0.0000,  2.0000],
@@ -382,7 +389,10 @@ def log_se3_unchecked(T: np.ndarray) -> np.ndarray:
 
 
 def inverse(T) -> np.ndarray:
-    """Inverse transform ``[[R^T, -R^T p], [0, 1]]`` of ``T`` (``(..., 4, 4)``), no matrix invers
+    """Inverse transform ``[[R^T, -R^T p], [0, 1]]`` of ``T`` (``(..., 4, 4)``), no matrix inversion.
+
+    Exact for a rigid transform (what ``np.linalg.inv`` only approximates); same shape as ``T``.
+
     >>> inverse([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 3], [0, 0, 0, 1]])
     array([[ 1.0000,  0.0000,  0.0000,  0.0000],
            [ 0.0000,  0.0000,  1.0000, -3.0000],
@@ -461,7 +471,10 @@ def rot_z(angle) -> np.ndarray:
 
 
 def rpy_to_matrix(rpy) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``; ``rpy`` (..., 3) in 
+    """URDF fixed-axis roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``; ``rpy`` ``(..., 3)`` in rad.
+
+    Returns ``(..., 3, 3)``: the rotation of a URDF ``<origin rpy="roll pitch yaw"/>``.
+
     >>> rpy_to_matrix([0, 0, np.pi / 2])             # yaw only: the same as rot_z(pi / 2)
     array([[ 0.0000, -1.0000,  0.0000],
            [ 1.0000,  0.0000,  0.0000],

@@ -15,15 +15,27 @@
 
 from __future__ import annotations
 
+import enum
 import os
+import sys
 
-__all__ = ["MODES", "run_mode", "interactive", "in_notebook", "frontend_shows_widgets"]
-
-MODES = ("student", "ci", "grading")
+__all__ = ["Mode", "MODES", "run_mode", "interactive", "in_notebook", "frontend_shows_widgets"]
 
 
-def run_mode() -> str:
-    """``LABKIT_MODE`` (case-insensitive, surrounding blanks ignored), ``"student"`` if unset.
+class Mode(enum.StrEnum):
+    """The run modes. A member equals its value (``Mode.CI == "ci"``) and prints as it."""
+
+    STUDENT = "student"
+    CI = "ci"
+    GRADING = "grading"
+
+
+#: The values ``LABKIT_MODE`` accepts, in the order the docs list them.
+MODES = tuple(m.value for m in Mode)
+
+
+def run_mode() -> Mode:
+    """``LABKIT_MODE`` (case-insensitive, surrounding blanks ignored), :attr:`Mode.STUDENT` if unset.
 
     Raises ValueError for any other value, so a typo such as ``LABKIT_MODE=grade`` fails
     loudly instead of silently rendering full-size videos in the autograder. Unset, a
@@ -31,12 +43,13 @@ def run_mode() -> str:
     counts as ``grading``, so plain ``nbgrader autograde`` gets the same behaviour.
     """
     raw = os.environ.get("LABKIT_MODE")
-    default = "grading" if os.environ.get("NBGRADER_EXECUTION") == "autograde" else "student"
+    default = Mode.GRADING if os.environ.get("NBGRADER_EXECUTION") == "autograde" else Mode.STUDENT
     value = (raw or "").strip().lower() or default
-    if value not in MODES:
+    try:
+        return Mode(value)
+    except ValueError:
         raise ValueError(f"LABKIT_MODE={raw!r} is not a known mode; expected one of "
-                         f"{', '.join(MODES)} (or unset for student)")
-    return value
+                         f"{', '.join(MODES)} (or unset for student)") from None
 
 
 def interactive() -> bool:
@@ -48,7 +61,7 @@ def interactive() -> bool:
     False, so a cell can write ``if mode.interactive(): ...`` and print a note otherwise.
     See :func:`frontend_shows_widgets` for why headless runs must not create widgets.
     """
-    return run_mode() == "student" and in_notebook() and frontend_shows_widgets()
+    return run_mode() is Mode.STUDENT and in_notebook() and frontend_shows_widgets()
 
 
 def frontend_shows_widgets() -> bool:
@@ -85,10 +98,9 @@ def frontend_shows_widgets() -> bool:
 
 def _kernel():
     """The running ipykernel kernel object, or None outside a kernel."""
-    import sys
     if "IPython" not in sys.modules:  # no kernel without IPython already loaded
         return None
-    try:
+    try:  # here, not at the top: IPython is loaded only where a kernel runs
         from IPython import get_ipython
     except ImportError:  # pragma: no cover - IPython half-installed
         return None

@@ -15,18 +15,28 @@ Two sources:
 When a model is neither cached nor available locally, a quick reachability probe
 (DNS and a TCP connect, ~2.5 s) runs before any download, so an offline machine gets
 one :class:`ModelUnavailableError` within seconds instead of a chain of retries.
-``mujoco`` is imported only inside the functions that need it.
+Which models a lab needs is the lab's to say (``[models]`` in its ``lab.toml``, see
+:mod:`labkit.lab_info`); :func:`prefetch` gets them all, ``python -m labkit.models prefetch``
+from the command line. ``mujoco``, ``mujoco_menagerie`` and ``pooch`` are imported only
+inside the functions that need them (see each import).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pathlib
 import socket
+import sys
 import threading
+import urllib.parse
+import urllib.request
+
+from labkit import gl, lab_info
+from labkit.cache import cache_dir
 
 __all__ = ["ModelUnavailableError", "menagerie_dir", "menagerie_xml", "load_menagerie",
-           "so101_urdf_path", "cache_dir", "prefetch", "LAB_MENAGERIE_MODELS", "SO_ARM100_COMMIT",
+           "so101_urdf_path", "cache_dir", "prefetch", "URDF_MODELS", "SO_ARM100_COMMIT",
            "SO101_URDF_SHA256"]
 
 #: Commit of TheRobotStudio/SO-ARM100 whose ``Simulation/SO101/so101_new_calib.urdf`` the lab uses.
@@ -43,19 +53,10 @@ class ModelUnavailableError(RuntimeError):
     """A robot model is neither cached nor available locally, and cannot be downloaded."""
 
 
-def cache_dir() -> pathlib.Path:
-    """labkit's download cache: ``$LABKIT_CACHE_DIR``, default ``~/.cache/labkit``."""
-    env = os.environ.get("LABKIT_CACHE_DIR")
-    return pathlib.Path(env).expanduser() if env else pathlib.Path.home() / ".cache" / "labkit"
-
-
 # --------------------------------------------------------------------------- reachability
 
 def _probe_target(url: str) -> tuple[str, int]:
     """The (host, port) a download of ``url`` would connect to first (its proxy, if one is set)."""
-    import urllib.parse
-    import urllib.request
-
     parts = urllib.parse.urlsplit(url)
     proxy = urllib.request.getproxies().get(parts.scheme)
     if proxy and not urllib.request.proxy_bypass(parts.hostname or ""):
@@ -111,7 +112,7 @@ def _menagerie_advice(name: str, cache) -> str:
 
 
 def _robot(name: str):
-    import mujoco_menagerie as mm
+    import mujoco_menagerie as mm  # in the functions that need it: ~0.1 s to import
 
     if not isinstance(name, str):
         raise TypeError(f"name must be a Menagerie model name (str), got {type(name).__name__}")
@@ -132,7 +133,7 @@ def menagerie_dir(name: str) -> pathlib.Path:
     else a download (after a quick reachability probe). Raises :class:`ModelUnavailableError`
     saying where it looked and how to get the model.
     """
-    import mujoco_menagerie as mm
+    import mujoco_menagerie as mm  # see _robot
 
     robot = _robot(name)
     cache = mm.Cache()
@@ -162,7 +163,7 @@ def menagerie_xml(name: str, entry: str = "scene") -> pathlib.Path:
     ``entry``: ``"scene"`` (robot + floor + light) or the robot file's name, e.g. ``"so101"``,
     ``"ur5e"``; ``None`` is the default scene. Unknown entries are a ``ValueError``.
     """
-    import mujoco_menagerie as mm
+    import mujoco_menagerie as mm  # see _robot
 
     robot = _robot(name)
     try:
@@ -179,10 +180,8 @@ def menagerie_xml(name: str, entry: str = "scene") -> pathlib.Path:
 def load_menagerie(name: str, entry: str = "scene"):
     """Compile Menagerie model ``name`` (entry point ``entry``) into a ``mujoco.MjModel``."""
     path = menagerie_xml(name, entry)
-    from labkit import gl
-
     gl.ensure_configured()
-    import mujoco
+    import mujoco  # only now: MuJoCo binds its OpenGL backend at import, which gl chose above
 
     return mujoco.MjModel.from_xml_path(str(path))
 
@@ -222,7 +221,7 @@ def so101_urdf_path() -> pathlib.Path:
     if why is not None:
         raise ModelUnavailableError(f"the SO-ARM 101 URDF is not cached and cannot be downloaded from "
                                     f"{url}: {why}.\n" + _so_arm100_advice(where))
-    import pooch
+    import pooch  # only for a download: it pulls in requests
 
     try:
         got = pooch.retrieve(url, known_hash=f"sha256:{SO101_URDF_SHA256}", fname=path.name,
@@ -234,23 +233,28 @@ def so101_urdf_path() -> pathlib.Path:
 
 
 def _sha256(path: pathlib.Path) -> str:
-    import hashlib
-
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-#: The Menagerie models the lab uses.
-LAB_MENAGERIE_MODELS = ("robotstudio_so101", "universal_robots_ur5e")
+#: The URDFs a lab can list in its ``[models] urdf``, each with the function that finds it.
+URDF_MODELS = {"so101": so101_urdf_path}
 
 
-def prefetch(verbose: bool = True) -> dict[str, pathlib.Path]:
-    """Make every model the lab needs available now (download once, or find the local copies).
+def prefetch(verbose: bool = True, lab: lab_info.Lab | None = None) -> dict[str, pathlib.Path]:
+    """Make every model ``lab`` needs (default: :func:`labkit.lab_info.current`) available now:
+    downloaded once, or found in the local copies.
 
     Returns ``{name: path}``. Raises :class:`ModelUnavailableError` for the first model
-    that cannot be had, with the ways out in its message.
+    that cannot be had, with the ways out in its message, and ValueError for a URDF name
+    labkit does not know.
     """
-    found = {name: menagerie_dir(name) for name in LAB_MENAGERIE_MODELS}
-    found["so101_new_calib.urdf"] = so101_urdf_path()
+    lab = lab or lab_info.current()
+    unknown = sorted(set(lab.urdf_models) - set(URDF_MODELS))
+    if unknown:
+        raise ValueError(f"{lab.file}: [models].urdf names {unknown}, which labkit cannot fetch; "
+                         f"known: {sorted(URDF_MODELS)}")
+    found = {name: menagerie_dir(name) for name in lab.menagerie_models}
+    found |= {f"{name} (URDF)": URDF_MODELS[name]() for name in lab.urdf_models}
     if verbose:
         for name, path in found.items():
             print(f"  model {name:<24} {path}")
@@ -259,17 +263,15 @@ def prefetch(verbose: bool = True) -> dict[str, pathlib.Path]:
 
 def _main(argv: list[str]) -> int:
     if argv != ["prefetch"]:
-        print("usage: python -m labkit.models prefetch")
+        print("usage: python -m labkit.models prefetch   (the models of the lab's lab.toml)")
         return 2
     try:
         prefetch()
-    except ModelUnavailableError as exc:
+    except (ModelUnavailableError, lab_info.LabNotFoundError, ValueError) as exc:
         print(f"error: {exc}")
         return 1
     return 0
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(_main(sys.argv[1:]))

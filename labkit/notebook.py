@@ -1,15 +1,21 @@
-"""What the first cell of every lab notebook calls.
+"""What the first cell of every lab notebook calls, and the notebooks' Colab badge.
 
 Every notebook opens with the same setup cell (``SETUP_CELL``). On Colab it
 installs labkit from ``INSTALL_SOURCE``; everywhere it then calls :func:`setup`,
 which picks a headless OpenGL backend, sets numpy's print options and reports
 what it found in one line. The cell text lives here, in one place:
-``python3 lab.py sync-notebooks`` rewrites the cell in every source notebook,
-and a test checks that they agree.
+``python3 lab.py sync-notebooks`` rewrites the cell (and the badge) in every source
+notebook, and a test checks that they agree.
+
+``REPOSITORY`` (the public *student* repository: where the badges open notebooks and
+Colab installs labkit from, never the instructor's), ``REVISION``, ``INSTALL_SOURCE`` and
+``SETUP_CELL`` come from the lab file (:mod:`labkit.lab_info`) when first used, so
+``import labkit.notebook`` works anywhere, Colab included.
 """
 
 from __future__ import annotations
 
+import base64
 import ctypes.util
 import os
 import shutil
@@ -17,28 +23,62 @@ import subprocess
 import sys
 from dataclasses import dataclass
 
-#: The public *student* repository (written by ``python3 lab.py publish``): where the Colab
-#: badges open notebooks and where Colab installs labkit from. Never the instructor's
-#: repository, which holds the solutions. After changing it run ``python3 lab.py
-#: sync-notebooks`` and regenerate the releases.
-REPOSITORY = "https://github.com/robotics-lab/lab2-kinematics-student"
-REVISION = "main"
-INSTALL_SOURCE = f"labkit @ git+{REPOSITORY}@{REVISION}"
+import numpy as np
 
-SETUP_CELL = f"""\
+import labkit
+from labkit import gl, lab_info, mode
+
+__all__ = ["setup", "environment", "SetupInfo", "print_options", "colab_badge", "badge_attachment",
+           "setup_cell", "in_colab", "has_nvidia_gpu", "BADGE_IMAGE"]
+
+#: The badge picture, relative to the repository root; a notebook carries it as an attachment.
+BADGE_IMAGE = "assets/colab-badge.png"
+_BADGE_NAME = "colab-badge.png"
+
+
+def setup_cell(lab: lab_info.Lab | None = None) -> str:
+    """The setup cell's text for ``lab`` (default: :func:`labkit.lab_info.current`)."""
+    lab = lab or lab_info.current()
+    return f"""\
 # Setup: on Colab this installs labkit; locally it does nothing heavy.
 import sys
 if "google.colab" in sys.modules:
-    %pip install -q "{INSTALL_SOURCE}"
+    %pip install -q "labkit @ git+{lab.student_repository}@{lab.revision}"
 import labkit.notebook
 labkit.notebook.setup()"""
 
 
-def colab_badge(path: str) -> str:
-    """Markdown for an 'Open in Colab' badge of a notebook at ``path`` in the repository."""
-    owner_repo = REPOSITORY.removeprefix("https://github.com/")
-    url = f"https://colab.research.google.com/github/{owner_repo}/blob/{REVISION}/{path}"
-    return f"[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)]({url})"
+def __getattr__(name: str):
+    """``REPOSITORY``, ``REVISION``, ``INSTALL_SOURCE``, ``SETUP_CELL``, read from the lab file."""
+    if name in ("REPOSITORY", "REVISION", "INSTALL_SOURCE", "SETUP_CELL"):
+        lab = lab_info.current()
+        return {"REPOSITORY": lab.student_repository, "REVISION": lab.revision,
+                "INSTALL_SOURCE": f"labkit @ git+{lab.student_repository}@{lab.revision}",
+                "SETUP_CELL": setup_cell(lab)}[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def colab_badge(path: str, lab: lab_info.Lab | None = None) -> str:
+    """Markdown for an 'Open in Colab' badge of the notebook at ``path`` in the student repository.
+
+    The picture is the cell attachment :func:`badge_attachment` (a local PNG, so the badge
+    shows offline: JupyterLab, the HTML site, GitHub); the link is Colab's.
+    """
+    lab = lab or lab_info.current()
+    return f"[![Open In Colab](attachment:{_BADGE_NAME})]({lab.colab_url(path)})"
+
+
+def badge_attachment(lab: lab_info.Lab | None = None) -> dict:
+    """The attachments entry a markdown cell with :func:`colab_badge` needs (PNG, base64).
+
+    PNG and not SVG: JupyterLab renders image attachments of the bitmap types only.
+    """
+    lab = lab or lab_info.current()
+    image = lab.root / BADGE_IMAGE
+    if not image.is_file():
+        raise FileNotFoundError(f"the badge picture {image} is missing; draw it with "
+                                "python tools/make_badge.py")
+    return {_BADGE_NAME: {"image/png": base64.b64encode(image.read_bytes()).decode("ascii")}}
 
 
 def in_colab() -> bool:
@@ -108,11 +148,6 @@ def setup(verbose: bool = True) -> None:
 
 def environment() -> SetupInfo:
     """Configure OpenGL and numpy printing (idempotent) and describe the result."""
-    import numpy as np
-
-    import labkit
-    from labkit import gl, mode
-
     colab, gpu = in_colab(), has_nvidia_gpu()
     if colab and not gpu and ctypes.util.find_library("OSMesa") is None:
         _colab_install_gl()  # before the backend is chosen, so the choice can see it

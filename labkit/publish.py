@@ -1,115 +1,307 @@
-"""The student repository: what students get, exported from the instructor's course.
+"""The student repository: a project of its own, exported from the instructor's course.
 
-The instructor's repository holds the course (``notebooks/source/`` with every reference
-solution and hidden test, the gradebook, the grading secret); students must never see it.
-:func:`export` writes what students need to a folder of its own — usually the working
-tree of a separate, public repository, the one the Colab badges and the notebooks' setup
-cell install from (:data:`labkit.notebook.REPOSITORY`)::
+The instructor's repository holds the course (``<course>/source/`` with every reference
+solution and hidden test, the course and grading code, the gradebook, the grading secret);
+students must never see it. :func:`export` writes what students need to a folder of its
+own, usually the working tree of the separate, public repository that the Colab badges and
+the setup cell install from (``[lab].student_repository`` in ``lab.toml``)::
 
     python3 lab.py publish ../lab2-student      # then commit and push that repository
 
-It holds labkit, ``lab.py`` and ``pyproject.toml`` (so ``python3 lab.py`` sets up and opens
-the lab), ``assets/``, the generated student notebooks ``notebooks/release/`` (same paths as
-here, so the badges work in both), and a student README. Never ``notebooks/source/``, the
-course configuration, tests, gradebook or secret; :func:`leaks` checks a tree for them, and
-:func:`export` refuses to finish when it finds any.
+The tree is a project that works by itself: ``python3 lab.py`` (set up, open the lab),
+``python3 lab.py --headless`` (the site of its notebooks) and ``python3 lab.py test``
+(labkit's own tests of the student kit, its docstring examples, and every release notebook
+run headless) pass there. It holds
+
+* ``labkit/`` without :data:`INSTRUCTOR_ONLY`;
+* ``notebooks/release/`` (same paths as here, so the badges work in both), ``assets/``,
+  ``lab.toml``, ``conftest.py``, ``docs/students.md`` and the tests in :data:`STUDENT_TESTS`;
+* from ``student/`` here, the student repository's own files: ``lab.py`` (the student's
+  commands only), the README (filled in from ``lab.toml``: one notebook table for both
+  READMEs, see :func:`notebook_table`) and ``tests/test_release_notebooks.py``;
+* ``pyproject.toml`` made from this one by :func:`student_pyproject`: the same package and
+  dependencies, the ``notebooks`` extra, a ``test`` extra of the student's tests' tools,
+  and test settings of its own (no nbgrader, no nbval over ``source/``).
+
+:func:`leaks` checks a tree for anything of the course, and :func:`export` refuses to finish
+when it finds any.
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import re
-import shutil
 import sys
+import textwrap
+import tomllib
 from pathlib import Path
 
-__all__ = ["export", "leaks", "STUDENT_README"]
+from labkit import lab_info
 
-ROOT = Path(__file__).resolve().parent.parent
-#: What is copied, relative to the repository root (folders recursively).
-INCLUDE = ("labkit", "assets", "notebooks/release", "lab.py", "pyproject.toml")
-_SKIP = re.compile(r"(__pycache__|\.ipynb_checkpoints|\.pyc$|\.egg-info)")
+__all__ = ["export", "leaks", "INSTRUCTOR_ONLY", "STUDENT_TESTS", "notebook_table", "student_readme",
+           "student_pyproject", "sync_readme_table"]
+
+#: Modules that never reach students (paths relative to the repository root; a trailing
+#: ``/`` is a whole package): the course commands, the trusted side of grading and the
+#: answer key; also the course's modules from before ``labkit/course/`` and this exporter.
+INSTRUCTOR_ONLY = (
+    "labkit/course/",
+    "labkit/grading/trusted.py", "labkit/grading/nbgrader.py", "labkit/grading/sandbox.py",
+    "labkit/grading/secret.py", "labkit/grading/harvest.py", "labkit/grading/answers.py",
+    "labkit/grading/pages.py",
+    "labkit/course.py", "labkit/gradebook.py", "labkit/lms.py", "labkit/roster.py",
+    "labkit/publish.py",
+)
+#: labkit's own tests that concern the student kit, shipped with it.
+STUDENT_TESTS = ("tests/conftest.py", "tests/oracles.py", "tests/test_lie.py", "tests/test_urdf.py",
+                 "tests/test_trajectory.py", "tests/test_mode.py", "tests/test_media.py",
+                 "tests/test_practice.py", "tests/test_doctests.py", "tests/test_lab_info.py")
+#: Copied as they are (folders recursively), relative to the repository root.
+INCLUDE = ("labkit", "assets", "lab.toml", "conftest.py", "docs/students.md", *STUDENT_TESTS)
+#: The student repository's own files: ``student/<name>`` here -> ``<name>`` there.
+TEMPLATES = {"lab.py": "lab.py", "README.md": "README.md", "gitignore": ".gitignore",
+             "tests/test_release_notebooks.py": "tests/test_release_notebooks.py"}
+TEMPLATE_DIR = "student"
 MANIFEST = ".labkit-export.json"
+_SKIP = re.compile(r"(__pycache__|\.ipynb_checkpoints|\.pyc$|\.egg-info)")
 #: Text that only the instructor's version of a notebook contains.
 _MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "BEGIN HIDDEN TESTS", "END HIDDEN TESTS", "hidden_configs(")
+_COURSE_DIRS = ("source", "submitted", "autograded", "feedback", "superseded", "backups")
+_COURSE_FILES = ("nbgrader_config.py", "gradebook.db", ".grading-secret", "roster.csv", "grades.csv",
+                 "collected.json", "nbval_sanitize.cfg")
+#: The tools of the student's tests, taken from this repository's ``test`` extra.
+_STUDENT_TEST_TOOLS = ("pytest", "hypothesis", "modern_robotics", "modern-robotics")
+_TABLE_START, _TABLE_END = "<!-- notebooks: generated from lab.toml -->", "<!-- /notebooks -->"
 
-STUDENT_README = """\
-# Lab 2 — Forward Position and Velocity Kinematics
 
-Jupyter notebooks for the lab, and `labkit`, the small Python package they use.
+# --------------------------------------------------------------------------- what is instructor-only
 
-| notebook | what it teaches |
-|---|---|
-| `00_matrix_exponentials` | exp/log on SO(3) and SE(3) |
-| `01_poe_forward_kinematics` | the product of exponentials: a 3R arm and the SO-ARM 101 |
-| `02_mujoco_kinematics` | MuJoCo as a kinematics engine |
-| `03_so101_mujoco` | the SO-ARM 101 in MuJoCo: POE vs MuJoCo, images and video |
-| `04_space_jacobian` | the space Jacobian |
-| `lab2_problems/problems` | the graded problems |
+def _module_name(rel: str) -> str:
+    return rel.removesuffix("/").removesuffix(".py").removesuffix("/__init__").replace("/", ".")
 
-**On Colab**: open a notebook from `notebooks/release/` with its *Open in Colab* badge; its
-first cell installs labkit.
 
-**On your computer** (Python 3.11+ with pip):
+def _instructor_module(name: str) -> str | None:
+    """The :data:`INSTRUCTOR_ONLY` entry that module ``name`` (dotted) falls under, if any."""
+    for entry in INSTRUCTOR_ONLY:
+        mod = _module_name(entry)
+        if name == mod or name.startswith(mod + "."):
+            return entry
+    return None
 
-```bash
-python3 lab.py       # sets up .venv, fetches the robot models, opens Jupyter Lab on the notebooks
-```
 
-**To hand in** the graded problems: *Kernel → Restart & Run All*, check the visible tests,
-then *File → Download .ipynb* and submit that file as your instructor asks.
-"""
+def _instructor_imports(source: str) -> list[str]:
+    """Instructor-only modules that Python ``source`` imports (absolute imports)."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return []
+    found = []
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        found += [n for n in names if _instructor_module(n)]
+    return sorted(set(found))
 
 
 def leaks(tree) -> list[str]:
-    """Paths in ``tree`` that must not reach students (solutions, hidden tests, course files)."""
+    """Paths in ``tree`` that must not reach students, each with the reason.
+
+    Course folders (``source/``, ``submitted/``, ...), course files (the nbgrader
+    configuration, gradebook, grading secret, roster, grades), notebooks holding solution or
+    hidden-test markers, :data:`INSTRUCTOR_ONLY` modules, Python files that import one, and
+    a ``pyproject.toml`` that asks for the course's tools (nbgrader, nbval).
+    """
     tree = Path(tree)
     out = []
     for p in sorted(tree.rglob("*")):
         rel = p.relative_to(tree).as_posix()
-        if rel.startswith(".git/") or rel == ".git":
+        if rel == ".git" or rel.startswith((".git/", ".venv/")) or _SKIP.search(rel):
             continue
         if p.is_dir():
-            if p.name in ("source", "submitted", "autograded", "feedback", "tests", "superseded", "backups"):
+            if p.name in _COURSE_DIRS:
                 out.append(f"{rel}/ (course folder)")
+            elif (rel + "/") in INSTRUCTOR_ONLY:
+                out.append(f"{rel}/ (instructor-only package)")
             continue
-        if p.name in ("nbgrader_config.py", "gradebook.db", ".grading-secret", "roster.csv", "grades.csv"):
+        if p.name in _COURSE_FILES:
             out.append(f"{rel} (course file)")
+        elif rel in INSTRUCTOR_ONLY:
+            out.append(f"{rel} (instructor-only module)")
         elif p.suffix == ".ipynb":
             text = p.read_text(encoding="utf-8", errors="replace")
             found = [m for m in _MARKERS if m in text]
             if found:
                 out.append(f"{rel} (contains {', '.join(found)})")
+        elif p.suffix == ".py":
+            imported = _instructor_imports(p.read_text(encoding="utf-8", errors="replace"))
+            if imported:
+                out.append(f"{rel} (imports instructor-only {', '.join(imported)})")
+        elif rel == "pyproject.toml":
+            text = p.read_text(encoding="utf-8")
+            found = [w for w in ("nbgrader", "nbval") if w in text]
+            if found:
+                out.append(f"{rel} (asks for the course's {', '.join(found)})")
     return out
 
 
-def export(dest, root: Path = ROOT) -> list[Path]:
-    """Write the student tree into ``dest``; returns the files written.
+# --------------------------------------------------------------------------- generated files
 
-    Files a previous export wrote and this one does not are removed (a manifest in ``dest``
-    remembers them); everything else in ``dest`` (its ``.git``, a LICENSE) is left alone.
-    Raises RuntimeError, naming the files, when the result would leak course material.
+def notebook_table(lab: lab_info.Lab, colab: bool = False) -> str:
+    """The notebook table of both READMEs, from ``lab.toml``'s ``[[notebooks]]``.
+
+    Columns: the notebook (a link to its release), what it teaches, and with ``colab`` a
+    Colab badge (the local picture :data:`labkit.notebook.BADGE_IMAGE`, so it shows offline).
     """
-    root, dest = Path(root).resolve(), Path(dest).resolve()
+    from labkit.notebook import BADGE_IMAGE  # here: labkit.notebook imports numpy and gl
+
+    head = "| notebook | what it teaches |" + (" open |" if colab else "")
+    rows = [head, "|---|---|" + ("---|" if colab else "")]
+    for nb in lab.notebooks:
+        path = lab.repo_path(nb)
+        row = f"| [`{nb.name}`]({path}) | {nb.teaches} |"
+        if colab:
+            row += f" [![Open in Colab]({BADGE_IMAGE})]({lab.colab_url(path)}) |"
+        rows.append(row)
+    return "\n".join(rows)
+
+
+def _fill(template: str, values: dict[str, str], where: str) -> str:
+    def one(match):
+        key = match.group(1)
+        if key not in values:
+            raise KeyError(f"{where}: unknown placeholder {{{{ {key} }}}}; known: {sorted(values)}")
+        return values[key]
+    return re.sub(r"\{\{\s*(\w+)\s*\}\}", one, template)
+
+
+def student_readme(lab: lab_info.Lab, root: Path | None = None) -> str:
+    """The student repository's README: ``student/README.md`` filled in from ``lab.toml``."""
+    root = root or lab.root
+    template = root / TEMPLATE_DIR / "README.md"
+    name = lab.student_repository.rsplit("/", 1)[-1]
+    graded = next(nb for nb in lab.notebooks if nb.assignment == lab.graded)
+    models = [f"the MuJoCo Menagerie model `{m}`" for m in lab.menagerie_models]
+    models += [f"the `{u}` URDF" for u in lab.urdf_models]
+    where = []
+    if lab.menagerie_models:
+        where.append("Menagerie's in `~/.cache/mujoco_menagerie`")
+    if lab.urdf_models:
+        where.append("the URDFs in `~/.cache/labkit`")
+    values = {"title": lab.title, "summary": textwrap.fill(lab.summary, 90), "notebook_table": notebook_table(lab, colab=True),
+              "clone_url": f"{lab.student_repository}.git", "folder": name,
+              "graded_notebook": graded.name, "graded_path": lab.repo_path(graded),
+              "models": ", ".join(models) + (f" (cached: {' and '.join(where)})" if where else "")}
+    return _fill(template.read_text(encoding="utf-8"), values, str(template))
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # a JSON string is a TOML basic string
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML here")
+
+
+def _requirement_name(req: str) -> str:
+    return re.split(r"[\s\[<>=!~;@]", req.strip(), maxsplit=1)[0].lower().replace("_", "-")
+
+
+def student_pyproject(text: str) -> str:
+    """The student repository's ``pyproject.toml`` from this repository's (``text``).
+
+    ``[build-system]``, ``[project]`` (the package and its dependencies) and the package
+    discovery are kept as they are; the extras become ``notebooks`` (as here) and ``test``
+    (``labkit[notebooks]`` and, of this ``test`` extra, only the tools the student's tests
+    use); the test settings are the student's own (its tests, labkit's docstring examples).
+    """
+    data = tomllib.loads(text)
+    extras = data["project"].get("optional-dependencies", {})
+    if "notebooks" not in extras:
+        raise ValueError("pyproject.toml has no 'notebooks' extra, which the student's lab.py installs")
+    tools = [r for r in extras.get("test", []) if _requirement_name(r) in
+             {t.replace("_", "-") for t in _STUDENT_TEST_TOOLS}]
+    keep, table = [], None
+    for line in text.splitlines():
+        header = re.match(r"^\[([^\[\]]+)\]\s*$", line)
+        if header:
+            table = header.group(1).strip()
+        if table in ("build-system", "project", "tool.setuptools.packages.find"):
+            keep.append(line)
+    body = "\n".join(keep).rstrip() + "\n"
+    return body + f"""
+[project.optional-dependencies]
+notebooks = {_toml_value(extras["notebooks"])}
+test = {_toml_value(["labkit[notebooks]", *tools])}
+
+[tool.pytest.ini_options]
+# labkit's tests of the student kit, every notebook run headless (tests/), and the
+# examples in labkit's docstrings, printed with the notebooks' numpy options (conftest.py).
+testpaths = ["tests", "labkit"]
+addopts = "-ra --strict-markers --doctest-modules"
+doctest_optionflags = ["NORMALIZE_WHITESPACE", "ELLIPSIS"]
+markers = ["slow: end-to-end checks (notebook execution)"]
+filterwarnings = ["error::RuntimeWarning:labkit.*"]
+"""
+
+
+def sync_readme_table(readme: Path, lab: lab_info.Lab) -> bool:
+    """Rewrite the notebook table between the markers of ``readme``; True if it changed."""
+    text = readme.read_text(encoding="utf-8")
+    if _TABLE_START not in text or _TABLE_END not in text:
+        raise ValueError(f"{readme} has no {_TABLE_START} ... {_TABLE_END} block for the notebook table")
+    head, rest = text.split(_TABLE_START, 1)
+    _, tail = rest.split(_TABLE_END, 1)
+    new = f"{head}{_TABLE_START}\n{notebook_table(lab)}\n{_TABLE_END}{tail}"
+    if new != text:
+        readme.write_text(new, encoding="utf-8")
+    return new != text
+
+
+# --------------------------------------------------------------------------- the export
+
+def _files(root: Path, item: str) -> list[Path]:
+    src = root / item
+    if not src.exists():
+        raise FileNotFoundError(f"{src} is missing; the student repository needs it")
+    files = [src] if src.is_file() else sorted(p for p in src.rglob("*") if p.is_file())
+    return [f for f in files if not _SKIP.search(f.relative_to(root).as_posix())
+            and f.relative_to(root).as_posix() not in INSTRUCTOR_ONLY
+            and not any(f.relative_to(root).as_posix().startswith(e) for e in INSTRUCTOR_ONLY if e.endswith("/"))]
+
+
+def export(dest, lab: lab_info.Lab | None = None) -> list[Path]:
+    """Write the student tree of ``lab`` (default: the current one) into ``dest``.
+
+    Returns the files written. Files a previous export wrote and this one does not are
+    removed (a manifest in ``dest`` remembers them); everything else in ``dest`` (its
+    ``.git``, a LICENSE) is left alone. Raises ValueError for a ``dest`` inside the course
+    repository, and RuntimeError, naming the files, when the result would leak course material.
+    """
+    lab = lab or lab_info.current()
+    root, dest = lab.root, Path(dest).resolve()
     if dest == root or root in dest.parents:
         raise ValueError(f"export to a folder outside the course repository, not {dest}")
+    if not lab.release.is_dir() or not any(lab.release.glob("*/*.ipynb")):
+        raise ValueError(f"no release notebooks in {lab.release}: release the assignments first")
     dest.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for item in INCLUDE:
-        src = root / item
-        files = [src] if src.is_file() else sorted(p for p in src.rglob("*") if p.is_file())
-        for f in files:
-            rel = f.relative_to(root)
-            if _SKIP.search(rel.as_posix()):
-                continue
-            target = dest / rel
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(f, target)
-            written.append(target)
-    (dest / "README.md").write_text(STUDENT_README, encoding="utf-8")
-    (dest / ".gitignore").write_text(".venv/\n__pycache__/\n*.egg-info/\nbuild/\n.ipynb_checkpoints/\n",
-                                     encoding="utf-8")
-    written += [dest / "README.md", dest / ".gitignore"]
+    written: dict[Path, bytes] = {}
+    release = lab.release.relative_to(root).as_posix()
+    for item in (*INCLUDE, release):
+        for f in _files(root, item):
+            written[dest / f.relative_to(root)] = f.read_bytes()
+    templates = root / TEMPLATE_DIR
+    for src, target in TEMPLATES.items():
+        written[dest / target] = (templates / src).read_bytes()
+    written[dest / "README.md"] = student_readme(lab).encode("utf-8")
+    written[dest / "pyproject.toml"] = student_pyproject(
+        (root / "pyproject.toml").read_text(encoding="utf-8")).encode("utf-8")
+    for target, data in written.items():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
     manifest = dest / MANIFEST
     previous = json.loads(manifest.read_text()) if manifest.is_file() else []
     now = sorted(p.relative_to(dest).as_posix() for p in written)
@@ -120,20 +312,28 @@ def export(dest, root: Path = ROOT) -> list[Path]:
     if found:
         raise RuntimeError("the student tree would leak course material; nothing should be pushed:\n  "
                            + "\n  ".join(found))
-    return written
+    return sorted(written)
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 1 or argv[0].startswith("-"):
-        print("usage: python3 lab.py publish DEST   (the working tree of the student repository)")
+    usage = ("usage: python3 lab.py publish DEST   (the working tree of the student repository)\n"
+             "       python -m labkit.publish --readme   (rewrite README.md's notebook table from lab.toml)")
+    if len(argv) != 1 or (argv[0].startswith("-") and argv[0] != "--readme"):
+        print(usage)
         return 2
     try:
-        files = export(argv[0])
-    except (ValueError, RuntimeError) as exc:
+        lab = lab_info.current()
+        if argv[0] == "--readme":
+            changed = sync_readme_table(lab.root / "README.md", lab)
+            print("README.md's notebook table " + ("rewritten from lab.toml" if changed else "is up to date"))
+            return 0
+        files = export(argv[0], lab)
+    except (ValueError, RuntimeError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     dest = Path(argv[0]).resolve()
-    print(f"wrote {len(files)} files to {dest}: labkit, assets, notebooks/release, README.md")
+    print(f"wrote {len(files)} files to {dest}: labkit (student kit), {lab.release.relative_to(lab.root)}, "
+          "assets, lab.py, README.md, pyproject.toml, tests")
     print("no solutions, hidden tests or course files in it" + (
         "; commit and push it" if (dest / ".git").exists() else ""))
     return 0

@@ -1,58 +1,131 @@
-"""The student export: everything students need, and nothing of the course."""
+"""The student repository: a project of its own, with everything students need and nothing
+of the course; and, slow, the tree committed, cloned and both its commands run there."""
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tomllib
+import venv
+from pathlib import Path
 
+import nbformat
 import pytest
 
-from labkit import publish
-from labkit.notebook import REPOSITORY
+from labkit import lab_info, publish
 
-REPO = publish.ROOT
+REPO = Path(__file__).resolve().parents[1]
+LAB = lab_info.load(REPO / lab_info.LAB_FILE)
 
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory):
     dest = tmp_path_factory.mktemp("student")
-    publish.export(dest)
+    publish.export(dest, LAB)
     return dest
 
 
 def test_export_holds_what_students_need(tree):
-    for rel in ("labkit/__init__.py", "labkit/lie.py", "lab.py", "pyproject.toml", "README.md",
-                "notebooks/release/lab2_problems/problems.ipynb"):
+    for rel in ("labkit/__init__.py", "labkit/lie.py", "labkit/grading/checks.py", "lab.py", "lab.toml",
+                "pyproject.toml", "README.md", "conftest.py", "docs/students.md", "assets/colab-badge.png",
+                "tests/test_release_notebooks.py", *publish.STUDENT_TESTS):
         assert (tree / rel).is_file(), rel
-    assert sorted(p.name for p in (tree / "notebooks" / "release" / "lab2").glob("*.ipynb")) == \
-        sorted(p.name for p in (REPO / "notebooks" / "release" / "lab2").glob("*.ipynb"))
+    assert sorted(p.relative_to(tree) for p in (tree / "notebooks" / "release").glob("*/*.ipynb")) == \
+        sorted(p.relative_to(REPO) for p in LAB.paths())
 
 
 def test_export_holds_no_solution_hidden_test_or_course_file(tree):
     assert publish.leaks(tree) == []
     assert not (tree / "notebooks" / "source").exists()
-    for name in ("nbgrader_config.py", "gradebook.db", ".grading-secret", "tests", "benchmarks", ".ci"):
+    for name in ("nbgrader_config.py", "gradebook.db", ".grading-secret", "benchmarks", ".ci", "student"):
         assert not list(tree.rglob(name)), name
+    for rel in publish.INSTRUCTOR_ONLY:
+        assert not (tree / rel).exists(), rel
     # Not a single line of the graded problems' reference solutions, whatever the markers.
     text = (tree / "notebooks" / "release" / "lab2_problems" / "problems.ipynb").read_text(encoding="utf-8")
     for line in ("-np.cross(w, q)", "lk.adjoint(T) @ S_list[:, i]", "T[:3, 3] = data.site_xpos[site]"):
         assert line not in text, line
 
 
-def test_leaks_are_found():
+def test_instructor_only_matches_the_agreed_list():
+    agreed = {"labkit/course/", *(f"labkit/grading/{m}.py" for m in
+                                  ("trusted", "nbgrader", "sandbox", "secret", "harvest", "answers", "pages"))}
+    assert agreed <= set(publish.INSTRUCTOR_ONLY)
+
+
+def test_leaks_are_found(tmp_path):
     # The instructor's own tree is full of them: the check is not vacuous.
     found = publish.leaks(REPO / "notebooks")
     assert any("source/" in f for f in found) and any("BEGIN SOLUTION" in f for f in found)
     assert any("nbgrader_config.py" in f for f in found)
+    (tmp_path / "labkit" / "grading").mkdir(parents=True)
+    (tmp_path / "labkit" / "course").mkdir()
+    (tmp_path / "labkit" / "grading" / "answers.py").write_text("SIX_R = 1\n")
+    (tmp_path / "labkit" / "helper.py").write_text("from labkit.grading.answers import six_r\n")
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_x.py").write_text("import labkit.course.roster\nfrom labkit.grading import trusted\n")
+    (tmp_path / "pyproject.toml").write_text('[project.optional-dependencies]\ngrading = ["nbgrader"]\n')
+    found = "\n".join(publish.leaks(tmp_path))
+    assert "labkit/course/ (instructor-only package)" in found
+    assert "labkit/grading/answers.py (instructor-only module)" in found
+    assert "labkit/helper.py (imports instructor-only labkit.grading.answers" in found
+    assert "labkit.course.roster" in found and "labkit.grading.trusted" in found
+    assert "pyproject.toml (asks for the course's nbgrader)" in found
 
 
-def test_badges_and_install_source_point_at_the_student_repository(tree):
-    for nb in tree.rglob("*.ipynb"):
-        cells = json.loads(nb.read_text(encoding="utf-8"))["cells"]
-        text = "".join("".join(c["source"]) for c in cells)
-        assert f"colab.research.google.com/github/{REPOSITORY.removeprefix('https://github.com/')}/" in text, nb
-        assert f"git+{REPOSITORY}@" in text, nb
+def test_student_lab_py_offers_the_students_commands_only(tree):
+    out = subprocess.run([sys.executable, str(tree / "lab.py"), "--help"], capture_output=True, text=True,
+                         timeout=60, cwd=tree)
+    assert out.returncode == 0
+    for command in ("python3 lab.py ", "--headless", "lab.py test"):
+        assert command in out.stdout
+    for command in ("release", "autograde", "publish", "roster", "sync-notebooks", "--solutions"):
+        assert command not in out.stdout, command
+    out = subprocess.run([sys.executable, str(tree / "lab.py"), "release"], capture_output=True, text=True,
+                         timeout=60, cwd=tree)
+    assert out.returncode == 2 and "unknown command 'release'" in out.stdout
+
+
+def test_student_pyproject_is_its_own(tree):
+    mine = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    theirs = tomllib.loads((tree / "pyproject.toml").read_text(encoding="utf-8"))
+    assert theirs["project"] == {**mine["project"], "optional-dependencies": theirs["project"]["optional-dependencies"]}
+    extras = theirs["project"]["optional-dependencies"]
+    assert set(extras) == {"notebooks", "test"} and extras["notebooks"] == mine["project"]["optional-dependencies"]["notebooks"]
+    assert not any(w in " ".join(extras["test"]) for w in ("nbgrader", "nbval", "selenium", "benchmark"))
+    pytest_cfg = theirs["tool"]["pytest"]["ini_options"]
+    assert "nbval" not in pytest_cfg["addopts"] and "notebooks/source" not in pytest_cfg["testpaths"]
+    assert all((tree / p).is_dir() for p in pytest_cfg["testpaths"])
+
+
+def test_student_readme_is_generated_from_lab_toml(tree):
+    readme = (tree / "README.md").read_text(encoding="utf-8")
+    assert readme.startswith(f"# {LAB.title}\n") and "{{" not in readme
+    assert f"git clone {LAB.student_repository}.git" in readme
+    for nb in LAB.notebooks:
+        assert f"| {nb.teaches} |" in readme and LAB.colab_url(LAB.repo_path(nb)) in readme
+    assert readme.count("(assets/colab-badge.png)") == len(LAB.notebooks)  # local: shows offline
+    for topic in ("Colab", "MENAGERIE_ROOT", "LABKIT_SO_ARM100_ROOT", "no display", "--headless", "lab.py test"):
+        assert topic.lower() in readme.lower(), topic
+
+
+def test_instructor_readme_table_is_lab_toml(tmp_path):
+    """README.md's table is generated too: `python -m labkit.publish --readme` rewrites it."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    assert f"{publish._TABLE_START}\n{publish.notebook_table(LAB)}\n{publish._TABLE_END}" in text, (
+        "README.md's notebook table differs from lab.toml: run python -m labkit.publish --readme")
+    copy = tmp_path / "README.md"
+    copy.write_text(text.replace("| exp/log", "| stale exp/log"), encoding="utf-8")
+    assert publish.sync_readme_table(copy, LAB) and copy.read_text(encoding="utf-8") == text
+
+
+def test_setup_cell_installs_from_the_student_repository(tree):
+    for nb in (tree / "notebooks").rglob("*.ipynb"):
+        cells = nbformat.read(nb, as_version=4).cells
+        setup = next(c for c in cells if c.cell_type == "code")
+        assert f"git+{LAB.student_repository}@{LAB.revision}" in setup.source, nb
 
 
 def test_reexport_removes_what_it_wrote_before(tree):
@@ -62,13 +135,13 @@ def test_reexport_removes_what_it_wrote_before(tree):
     (tree / publish.MANIFEST).write_text(json.dumps(manifest + ["labkit/gone.py"]))
     keep = tree / "LICENSE"
     keep.write_text("mine\n")
-    publish.export(tree)
+    publish.export(tree, LAB)
     assert not stale.exists() and keep.read_text() == "mine\n"
 
 
 def test_export_refuses_a_folder_inside_the_course():
     with pytest.raises(ValueError, match="outside the course repository"):
-        publish.export(REPO / "build" / "student")
+        publish.export(REPO / "build" / "student", LAB)
 
 
 def test_publish_command(tmp_path):
@@ -76,3 +149,63 @@ def test_publish_command(tmp_path):
                          text=True, timeout=120, cwd=REPO)
     assert out.returncode == 0, out.stderr
     assert "no solutions, hidden tests or course files" in out.stdout
+
+
+# --------------------------------------------------------------------------- as a new student
+
+def _git(*args, cwd):
+    subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True, timeout=120)
+
+
+def _seed_venv(clone: Path) -> dict:
+    """A ``.venv`` for the clone that sees this environment's installed packages.
+
+    ``lab.py`` then creates nothing and pip installs only the clone's own labkit (editable,
+    built with the setuptools installed here): the test needs no network (no index, no
+    isolated build), and still runs the clone's own pip install of its own pyproject.
+    """
+    venv.EnvBuilder(with_pip=True).create(clone / ".venv")
+    site = next((clone / ".venv" / "lib").glob("python*/site-packages"))
+    here = [p for p in sys.path if p.endswith("site-packages") and Path(p).is_dir()]
+    (site / "zz_reuse_test_environment.pth").write_text("\n".join(here) + "\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "LABKIT_LAB")}
+    env.update(PIP_NO_INDEX="1", PIP_NO_BUILD_ISOLATION="1", LABKIT_MODE="ci")
+    env.pop("DISPLAY", None)
+    for var in ("MENAGERIE_ROOT", "LABKIT_SO_ARM100_ROOT"):  # the offline model copies, as here
+        if os.environ.get(var):
+            env[var] = os.environ[var]
+    return env
+
+
+@pytest.mark.slow
+def test_a_clone_of_the_student_repository_works(tmp_path):
+    """Published, committed, cloned: `lab.py test` and `lab.py --headless` pass in the clone."""
+    origin = tmp_path / "origin"
+    publish.export(origin, LAB)
+    _git("init", "-q", "-b", LAB.revision, cwd=origin)
+    _git("add", "-A", cwd=origin)
+    _git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "student repository", cwd=origin)
+    clone = tmp_path / "clone"
+    _git("clone", "-q", str(origin), str(clone), cwd=tmp_path)
+    env = _seed_venv(clone)
+
+    test = subprocess.run([sys.executable, "lab.py", "test", "-q", "-x"], cwd=clone, env=env,
+                          capture_output=True, text=True, timeout=1800)
+    assert test.returncode == 0, test.stdout[-6000:] + test.stderr[-3000:]
+    assert " passed" in test.stdout and "error" not in test.stdout.splitlines()[-1]
+    assert "test_release_notebooks.py" in test.stdout or "test_notebook_runs_headless" not in test.stdout
+
+    site = subprocess.run([sys.executable, "lab.py", "--headless"], cwd=clone, env=env,
+                          capture_output=True, text=True, timeout=1800)
+    assert site.returncode == 0, site.stdout[-6000:] + site.stderr[-3000:]
+    assert f"{len(LAB.notebooks)} ok, 0 failed" in site.stdout
+    index = (clone / "build" / "html" / "index.html").read_text(encoding="utf-8")
+    assert LAB.title.replace("—", "&mdash;") in index or LAB.title in index
+    assert "exercises to do" in index and "Instructor version" not in index
+
+    # Nothing to build: a loud failure, not "0 ok, 0 failed".
+    for nb in (clone / "notebooks" / "release").glob("*/*.ipynb"):
+        nb.unlink()
+    empty = subprocess.run([sys.executable, "lab.py", "--headless"], cwd=clone, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert empty.returncode == 1 and "no notebooks in" in empty.stderr
