@@ -36,7 +36,7 @@ import sys
 import time
 from pathlib import Path
 
-from labkit import lab_info
+from labkit import lab_info, notebook
 
 SETUP_TAG = "setup"
 #: Cells whose outputs (videos, large images) are dropped from the committed notebooks;
@@ -80,7 +80,7 @@ def headless_client_class():
     """
     global _CLIENT_CLASS
     if _CLIENT_CLASS is None:
-        from nbclient import NotebookClient
+        from nbclient import NotebookClient  # the notebooks extra, as everywhere here
 
         class HeadlessClient(NotebookClient):
             def on_comm_open_jupyter_widget(self, msg):  # noqa: D102 - see the class above
@@ -146,7 +146,7 @@ def execute(path: Path, timeout: int = 600, client_class=None, **client_kw):
     ``client_kw`` go to its constructor.
     """
     import nbformat  # the notebooks extra: see the module docstring
-    from nbclient.exceptions import CellTimeoutError
+    from nbclient.exceptions import CellTimeoutError  # the same
 
     nb = nbformat.read(path, as_version=4)
     os.environ.setdefault("LABKIT_MODE", "ci")
@@ -267,7 +267,7 @@ def notebook_summary(nb) -> tuple[str, str, list[str]]:
 def copy_mathjax(site: Path) -> Path:
     """Copy MathJax 2.7 (from the ``jupyter-server-mathjax`` package) to ``site/_static/mathjax``."""
     try:
-        import jupyter_server_mathjax
+        import jupyter_server_mathjax  # the notebooks extra; the message below says so
     except ImportError as exc:  # pragma: no cover - the notebooks extra installs it
         raise RuntimeError("the HTML site needs jupyter-server-mathjax for offline math: "
                            "pip install jupyter-server-mathjax (part of labkit[notebooks])") from exc
@@ -318,7 +318,7 @@ def write_index(entries: list[dict], site: Path, title: str | None = None,
 
 def page_exporter():
     """nbconvert's HTML exporter for the site's pages (lab template, local MathJax)."""
-    from jinja2 import DictLoader
+    from jinja2 import DictLoader  # nbconvert's dependency: the notebooks extra
     from nbconvert import HTMLExporter
 
     return HTMLExporter(template_name="lab", template_file="labkit_page.html.j2",
@@ -399,8 +399,6 @@ def sync_setup_cells(paths: list[Path], lab: lab_info.Lab | None = None) -> int:
     :func:`labkit.notebook.setup_cell`, and its Colab badge (a local picture, attached to
     the cell) point at the notebook's release in the lab's student repository."""
     import nbformat  # the notebooks extra
-
-    from labkit import notebook  # here: notebook imports gl and numpy, which html needs not
 
     lab = lab or lab_info.current()
     cell_text, attachment = notebook.setup_cell(lab), notebook.badge_attachment(lab)

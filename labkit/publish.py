@@ -38,6 +38,7 @@ import tomllib
 from pathlib import Path
 
 from labkit import lab_info
+from labkit.notebook import BADGE_IMAGE
 
 __all__ = ["export", "leaks", "INSTRUCTOR_ONLY", "STUDENT_TESTS", "notebook_table", "student_readme",
            "student_pyproject", "sync_readme_table"]
@@ -156,8 +157,6 @@ def notebook_table(lab: lab_info.Lab, colab: bool = False) -> str:
     Columns: the notebook (a link to its release), what it teaches, and with ``colab`` a
     Colab badge (the local picture :data:`labkit.notebook.BADGE_IMAGE`, so it shows offline).
     """
-    from labkit.notebook import BADGE_IMAGE  # here: labkit.notebook imports numpy and gl
-
     head = "| notebook | what it teaches |" + (" open |" if colab else "")
     rows = [head, "|---|---|" + ("---|" if colab else "")]
     for nb in lab.notebooks:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -259,3 +260,78 @@ def test_lab_without_display_prints_the_url(tmp_path):
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+# --- which notebooks the site is built from ------------------------------------------
+
+def _tiny_lab(root: Path, release: bool = True) -> dict:
+    """A lab of one notebook: its source prints 'the solution', its release 'the release'."""
+    (root / "lab.toml").write_text(textwrap.dedent("""\
+        [lab]
+        title = "Tiny lab"
+        course = "nb"
+        graded = "hw"
+        student_repository = "https://github.com/someone/tiny"
+        revision = "main"
+        [[notebooks]]
+        path = "hw/one.ipynb"
+        teaches = "one thing"
+        """), encoding="utf-8")
+    for version, text in (("source", "the solution"), ("release", "the release")):
+        if version == "release" and not release:
+            continue
+        path = root / "nb" / version / "hw" / "one.ipynb"
+        path.parent.mkdir(parents=True)
+        nbformat.write(nbformat.v4.new_notebook(cells=[
+            nbformat.v4.new_markdown_cell("# One\n\n- a goal"), nbformat.v4.new_code_cell(f"print({text!r})")]), path)
+    return {**os.environ, "LABKIT_LAB": str(root)}
+
+
+def _site(root: Path, env: dict, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "labkit.execute", "html", *args], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.slow
+def test_site_is_the_students_unless_solutions_and_then_says_so(tmp_path):
+    env = _tiny_lab(tmp_path)
+    students = _site(tmp_path, env)
+    assert students.returncode == 0, students.stderr
+    page = (tmp_path / "build" / "html" / "hw__one.html").read_text(encoding="utf-8")
+    assert "the release" in page and "the solution" not in page and "Instructor version" not in page
+    assert "--solutions builds the instructor version" in students.stdout
+    instructor = _site(tmp_path, env, "--solutions", "--out", str(tmp_path / "instructor"))
+    assert instructor.returncode == 0, instructor.stderr
+    for name in ("hw__one.html", "index.html"):
+        text = (tmp_path / "instructor" / name).read_text(encoding="utf-8")
+        body = text[text.index("<body"):]
+        assert body.index(execute.INSTRUCTOR_BANNER.split(":")[0]) < body.index("One"), name
+    assert "the solution" in (tmp_path / "instructor" / "hw__one.html").read_text(encoding="utf-8")
+    assert "Do not publish this site" in instructor.stdout
+
+
+def test_nothing_to_build_is_a_loud_failure(tmp_path):
+    env = _tiny_lab(tmp_path, release=False)
+    out = _site(tmp_path, env)
+    assert out.returncode == 1 and "no notebooks in" in out.stderr and "release the assignments" in out.stderr
+    assert not (tmp_path / "build").exists()
+    shutil.rmtree(tmp_path / "nb" / "source")
+    out = _site(tmp_path, env, "--solutions")
+    assert out.returncode == 1 and "--solutions needs the instructor's notebooks" in out.stderr
+
+
+def test_blank_exercises_explain_their_own_failures():
+    cells = [nbformat.v4.new_code_cell("x = 1"),
+             nbformat.v4.new_code_cell("def f():\n    # YOUR CODE HERE\n    raise NotImplementedError()"),
+             nbformat.v4.new_code_cell("check(f)"), nbformat.v4.new_code_cell("f()"),
+             nbformat.v4.new_code_cell("1 / 0")]
+    cells[2].metadata["tags"] = ["self-check"]
+    nb = nbformat.v4.new_notebook(cells=cells)
+    for k, (ename, evalue) in {1: ("NameError", "check"), 2: ("AssertionError", "not written yet"),
+                               3: ("NotImplementedError", ""), 4: ("ZeroDivisionError", "division by zero")}.items():
+        cells[k].outputs = [nbformat.v4.new_output("error", ename=ename, evalue=evalue, traceback=[])]
+    assert execute.exercise_cells(nb) == {1, 2} and execute.blank_exercises(nb) == 1
+    # cell 2's NameError is its own cell's (a stub); 4's NotImplementedError comes from the stub
+    assert execute.unexpected_errors(nb) == ["cell 5: ZeroDivisionError: division by zero"]
+    cells[1].source = "def f():\n    return 1"   # the instructor's version: nothing is excused
+    assert len(execute.unexpected_errors(nb)) == 4

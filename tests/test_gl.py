@@ -16,7 +16,7 @@ import textwrap
 
 import pytest
 
-from labkit import gl
+from labkit import gl, gl_probe
 
 # Clean slate for the children: no inherited backend choice or probe hooks.
 _GL_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "LABKIT_GL_PROBE_DISABLE", "LABKIT_MODE",
@@ -288,7 +288,7 @@ def test_ensure_configured_decides_once(monkeypatch):
     def no_probe(*args, **kwargs):
         raise AssertionError("ensure_configured probed again")
 
-    monkeypatch.setattr(gl.subprocess, "run", no_probe)
+    monkeypatch.setattr(gl_probe.subprocess, "run", no_probe)
     for _ in range(1000):
         assert gl.ensure_configured() == first
 
@@ -316,7 +316,7 @@ _OSMESA_FAILS = {"ok": False, "backend": "osmesa", "stage": "render",
 def test_working_probe_is_kept_on_disk_and_failures_are_not(fresh_state, monkeypatch, tmp_path):
     monkeypatch.setenv("LABKIT_CACHE_DIR", str(tmp_path))
     child = _FakeChild({"egl": _EGL_OK, "osmesa": _OSMESA_FAILS})
-    monkeypatch.setattr(gl.subprocess, "run", child)
+    monkeypatch.setattr(gl_probe.subprocess, "run", child)
     first = gl.probe("egl")
     assert first.ok and not first.cached and first.renderer == "NVIDIA H100/PCIe/SSE2"
     assert not gl.probe("osmesa").ok
@@ -337,7 +337,7 @@ def test_working_probe_is_kept_on_disk_and_failures_are_not(fresh_state, monkeyp
 def test_unreadable_cache_is_ignored(fresh_state, monkeypatch, tmp_path):
     monkeypatch.setenv("LABKIT_CACHE_DIR", str(tmp_path))
     (tmp_path / "gl-probe.json").write_text("{not json")
-    monkeypatch.setattr(gl.subprocess, "run", _FakeChild({"egl": _EGL_OK}))
+    monkeypatch.setattr(gl_probe.subprocess, "run", _FakeChild({"egl": _EGL_OK}))
     assert gl.probe("egl").ok
     assert len(json.loads((tmp_path / "gl-probe.json").read_text())) == 1   # rewritten
 

@@ -77,3 +77,16 @@ def test_bad_entries_are_named(tmp_path, old, new, message):
     assert old in GOOD
     with pytest.raises(ValueError, match=message):
         lab_info.load(write(tmp_path, GOOD.replace(old, new)))
+
+
+def test_prefetch_gets_the_models_the_lab_lists(tmp_path):
+    from labkit import models
+
+    lab = lab_info.load(REPO / lab_info.LAB_FILE)
+    found = models.prefetch(verbose=False, lab=lab)
+    assert set(found) == {*lab.menagerie_models, *(f"{u} (URDF)" for u in lab.urdf_models)}
+    assert all(p.exists() for p in found.values())
+    bad = lab_info.load(write(tmp_path, GOOD.replace('menagerie = ["universal_robots_ur5e"]',
+                                                     'menagerie = []\nurdf = ["nope"]')))
+    with pytest.raises(ValueError, match=r"urdf names \['nope'\].*known: \['so101'\]"):
+        models.prefetch(verbose=False, lab=bad)

@@ -67,3 +67,9 @@ def test_no_widgets_outside_a_kernel():
 
 def test_not_in_notebook_under_pytest():
     assert mode.in_notebook() is False
+
+
+def test_run_mode_is_a_mode_member_equal_to_its_string(monkeypatch):
+    monkeypatch.setenv("LABKIT_MODE", "CI")
+    assert mode.run_mode() is mode.Mode.CI and mode.run_mode() == "ci" and f"{mode.run_mode()}" == "ci"
+    assert mode.MODES == ("student", "ci", "grading")

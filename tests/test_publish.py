@@ -161,15 +161,22 @@ def _seed_venv(clone: Path) -> dict:
     """A ``.venv`` for the clone that sees this environment's installed packages.
 
     ``lab.py`` then creates nothing and pip installs only the clone's own labkit (editable,
-    built with the setuptools installed here): the test needs no network (no index, no
-    isolated build), and still runs the clone's own pip install of its own pyproject.
+    built with the setuptools installed here, so the venv's older bundled one goes): the
+    test needs no network (no index, no isolated build), and still runs the clone's own
+    pip install of its own pyproject.
     """
     venv.EnvBuilder(with_pip=True).create(clone / ".venv")
+    python = clone / ".venv" / "bin" / "python"
+    subprocess.run([python, "-m", "pip", "uninstall", "-q", "-y", "setuptools"], check=True, timeout=300)
     site = next((clone / ".venv" / "lib").glob("python*/site-packages"))
     here = [p for p in sys.path if p.endswith("site-packages") and Path(p).is_dir()]
     (site / "zz_reuse_test_environment.pth").write_text("\n".join(here) + "\n")
+    # Jupyter's data (nbconvert's templates, kernel specs) lives beside the packages' prefix.
+    (clone / ".venv" / "share").mkdir(exist_ok=True)
+    (clone / ".venv" / "share" / "jupyter").symlink_to(Path(sys.prefix) / "share" / "jupyter")
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "LABKIT_LAB")}
-    env.update(PIP_NO_INDEX="1", PIP_NO_BUILD_ISOLATION="1", LABKIT_MODE="ci")
+    # PIP_NO_BUILD_ISOLATION=0 is pip's (inverted) spelling of --no-build-isolation.
+    env.update(PIP_NO_INDEX="1", PIP_NO_BUILD_ISOLATION="0", LABKIT_MODE="ci")
     env.pop("DISPLAY", None)
     for var in ("MENAGERIE_ROOT", "LABKIT_SO_ARM100_ROOT"):  # the offline model copies, as here
         if os.environ.get(var):
