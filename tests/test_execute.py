@@ -335,3 +335,22 @@ def test_blank_exercises_explain_their_own_failures():
     assert execute.unexpected_errors(nb) == ["cell 5: ZeroDivisionError: division by zero"]
     cells[1].source = "def f():\n    return 1"   # the instructor's version: nothing is excused
     assert len(execute.unexpected_errors(nb)) == 4
+
+
+def test_badge_is_a_local_picture_that_the_site_inlines(tmp_path):
+    """sync-notebooks gives the badge cell its picture as a PNG attachment; the page inlines it."""
+    from labkit import lab_info, notebook
+
+    lab = lab_info.load(REPO / "lab.toml")
+    copy = tmp_path / "lab2" / "00_matrix_exponentials.ipynb"
+    copy.parent.mkdir()
+    shutil.copy(lab.source / "lab2" / copy.name, copy)
+    assert execute.sync_setup_cells([copy], lab) == 0
+    nb = nbformat.read(copy, as_version=4)
+    cell = next(c for c in nb.cells if "Open In Colab" in c.source)
+    assert notebook.colab_badge("notebooks/release/lab2/00_matrix_exponentials.ipynb", lab) in cell.source
+    assert "attachment:colab-badge.png" in cell.source and "https://colab.research.google.com/assets" not in cell.source
+    png = cell.attachments["colab-badge.png"]["image/png"]
+    assert png == notebook.badge_attachment(lab)["colab-badge.png"]["image/png"]
+    body, _ = execute.page_exporter().from_notebook_node(nb)
+    assert f"data:image/png;base64,{png}" in body
