@@ -13,6 +13,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 FIGURES = REPO / "assets" / "figures"
+from labkit.notebook import BADGE_IMAGE  # noqa: E402  (the Colab badge, a picture of its own)
+
 NOTEBOOKS = sorted(p for p in (REPO / "notebooks").glob("*/*/*.ipynb") if ".ipynb_checkpoints" not in p.parts)
 IDS = [str(p.relative_to(REPO / "notebooks")) for p in NOTEBOOKS]
 IMAGE_LINK = re.compile(r"!\[[^\]]*\]\(([^)\s]+)[^)]*\)|<img[^>]*\bsrc=[\"']([^\"']+)[\"']")
@@ -46,8 +48,9 @@ def test_every_image_is_an_attachment_that_matches_its_committed_png(path):
             name = target.removeprefix("attachment:")
             shown.add(name)
             assert name in attachments, f"{path.name}: attachment {name} is missing: run tools/make_figures.py attach"
-            png = FIGURES / name
-            assert png.is_file(), f"{path.name} shows {name}, but assets/figures/{name} is not committed"
+            # The figures, and the Colab badge (a picture of its own, shown offline too).
+            png = REPO / BADGE_IMAGE if name == Path(BADGE_IMAGE).name else FIGURES / name
+            assert png.is_file(), f"{path.name} shows {name}, but {png.relative_to(REPO)} is not committed"
             data = base64.b64decode(attachments[name]["image/png"])
             assert data == png.read_bytes(), (
                 f"{path.name}: attachment {name} differs from assets/figures/{name}: "
@@ -130,7 +133,7 @@ def test_attach_rejects_an_unknown_figure_or_a_missing_notebook(tmp_path):
         script.main(["attach", "six_r_home", "--notebook", str(tmp_path / "missing.ipynb")])
 
 
-def test_six_r_chain_comes_from_the_answer_key_when_installed(monkeypatch):
+def test_six_r_chain_comes_from_the_answer_key(monkeypatch):
     import sys
     import types
 
@@ -143,10 +146,6 @@ def test_six_r_chain_comes_from_the_answer_key_when_installed(monkeypatch):
     key.six_r = lambda: "the answer key's chain"
     monkeypatch.setitem(sys.modules, "labkit.grading.answers", key)
     assert script._six_r() == "the answer key's chain"
-    monkeypatch.setitem(sys.modules, "labkit.grading.answers", None)     # not installed
-    import labkit.robots
-    if hasattr(labkit.robots, "six_r"):
-        assert np.allclose(script._six_r().S_list, labkit.robots.six_r().S_list)
 
 
 def test_six_r_top_view_is_a_right_handed_view_from_above_drawn_from_the_chain():

@@ -142,12 +142,10 @@ def three_r_home(out: Path, fast: bool) -> Path:
 
 
 def _six_r():
-    """The 6R chain of MR Example 4.3: from the instructor's answer key when it is installed,
-    else from :mod:`labkit.robots` (where it lived before the key moved out of the student kit)."""
-    try:
-        from labkit.grading.answers import six_r
-    except ImportError:
-        from labkit.robots import six_r
+    """The 6R chain of MR Example 4.3, from the instructor's answer key (the figure is drawn on
+    the instructor's side; students derive the screws from it)."""
+    from labkit.grading.answers import six_r
+
     return six_r()
 
 
@@ -468,6 +466,10 @@ def referenced(cell: dict) -> list[str]:
     return ATTACHMENT_RE.findall(text)
 
 
+def _figure_files() -> set[str]:
+    return {f"{name}.png" for name in FIGURES}
+
+
 def attach(paths=None, figures_dir: Path = FIGURES_DIR, names=None) -> int:
     """Store referenced figures in their markdown cells; returns the number of notebooks changed.
 
@@ -476,6 +478,7 @@ def attach(paths=None, figures_dir: Path = FIGURES_DIR, names=None) -> int:
     are rewritten and everything else in the notebooks is left as it is. Without
     ``names`` every referenced figure is stored and attachments no cell shows are dropped.
     """
+    FIGURE_FILES = _figure_files()  # noqa: N806 - a constant of this call
     wanted = None
     if names:
         wanted = {n if n.endswith(".png") else f"{n}.png" for n in names}
@@ -499,7 +502,10 @@ def attach(paths=None, figures_dir: Path = FIGURES_DIR, names=None) -> int:
                 if cell.get("cell_type") == "markdown":
                     cell.pop("attachments", None)
                 continue
-            attachments = dict(cell.get("attachments", {})) if wanted is not None else {}
+            # The Colab badge is the setup cell's picture (labkit.notebook puts it there): kept as it is.
+            attachments = {k: v for k, v in cell.get("attachments", {}).items()
+                           if wanted is not None or k not in FIGURE_FILES}
+            shown = [n for n in shown if n in FIGURE_FILES]
             for name in shown:
                 png = figures_dir / name
                 if not png.is_file():

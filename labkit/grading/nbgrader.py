@@ -54,6 +54,7 @@ from labkit.grading.configs import SECRET_ENV, submission_secret
 from labkit.grading.harvest import OUT_ENV
 from labkit.grading.secret import course_secret
 from labkit.grading.trusted import PlanError, judge_notebook, plan_file
+from labkit.publish import INSTRUCTOR_ONLY
 
 __all__ = ["configure", "TrustedExecute", "SandboxedKernelManager", "GradingError", "kernel_kit",
            "KERNEL_HIDDEN", "SANDBOX_ENV", "REPORT_SUFFIX"]
@@ -61,11 +62,10 @@ __all__ = ["configure", "TrustedExecute", "SandboxedKernelManager", "GradingErro
 SANDBOX_ENV = "LABKIT_GRADING_SANDBOX"
 REPORT_SUFFIX = ".grading.json"
 _HARVEST = '__import__("labkit.grading.harvest", fromlist=["run"]).run({spec!r})'
-#: Parts of labkit (relative to its folder) that a graded kernel does not see: the course's
-#: side and the answer key. What stays is what students have, plus the harvest.
-KERNEL_HIDDEN = ("course", "course.py", "gradebook.py", "lms.py", "roster.py", "publish.py",
-                 "grading/trusted.py", "grading/nbgrader.py", "grading/sandbox.py", "grading/secret.py",
-                 "grading/answers.py", "grading/pages.py")
+#: Parts of labkit (relative to its folder) that a graded kernel does not see: what students
+#: never get (the course's side, the answer key), except the harvest, which runs there.
+KERNEL_HIDDEN = tuple(p.removeprefix("labkit/").rstrip("/") for p in INSTRUCTOR_ONLY
+                      if p != "labkit/grading/harvest.py")
 #: Times a notebook is run again without a cell that stopped its kernel.
 _KERNEL_DEATHS = 3
 _KILLED = ("This cell stopped the kernel (the process exited, was killed, or ran out of memory), so it "
