@@ -1,0 +1,557 @@
+"""A live 3D view of a MuJoCo model in the notebook: orbit it, drag its joints.
+
+One call::
+
+    from labkit import view
+    v = view.show(model, data, trace="attachment_site")   # the cell's last line shows it
+    v.theta = np.radians([0, -90, 90, 0, 0, 0])          # or drag the sliders
+
+draws the model's own geoms and meshes (read from the ``MjModel``) with three.js in the
+browser; the mouse orbits (left), pans (right) and zooms (wheel). Joint sliders (and
+:attr:`View.theta`) set ``data.qpos``; MuJoCo's ``mj_kinematics`` runs in the kernel and
+only the body poses (``data.xpos``/``data.xquat``, 28 bytes a body) go to the browser.
+Optional: each joint's axis as an arrow on its line (``axes``: at the current
+configuration these are the joint screws, MuJoCo's ``data.xanchor``/``data.xaxis``), site
+frames (``sites``), the path of a site or body (``trace``) and twists the kernel computes
+from ``theta`` (``twists``: e.g. the columns of a space Jacobian, drawn as screw axes).
+
+Where it runs:
+
+* JupyterLab, Notebook 7, VS Code: an anywidget widget (``mode.interactive()`` True).
+* Colab: the same widget; :func:`show` turns on Colab's custom widget manager first.
+* Headless runs (``LABKIT_MODE=ci``, nbclient/nbconvert, the HTML site): no widget (a
+  headless executor would hang on it, jupyter/nbclient#312) but a self-contained HTML
+  output: the viewer script inline, the scene, and the poses MuJoCo computed along a
+  sweep of each joint, so the page still orbits and each slider still moves its joint
+  with no kernel and no network. ``LABKIT_MODE=grading``: one line of text, nothing drawn.
+* No WebGL: the view says so and shows a still image rendered by :mod:`labkit.render`.
+
+Units: metres and radians in Python (the sliders show degrees for hinges); frames: MuJoCo's
+world frame, z up.
+"""
+
+from __future__ import annotations
+
+import base64
+import html as _html
+import io
+import json
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from labkit import _checks, gl, mode, sim
+
+gl.ensure_configured()  # before mujoco is imported: the still images need a GL backend
+import mujoco  # noqa: E402
+
+from labkit.view.scene import MAX_FACES, Scene, body_poses, check_data, extract, frame_of  # noqa: E402
+
+__all__ = ["View", "show", "static_html", "bundle", "vendor_info", "MAX_FACES", "Scene", "extract",
+           "body_poses", "frame_of", "SAMPLES"]
+
+STATIC = Path(__file__).parent / "static"
+#: Samples per joint in the static page's sweeps (the current value is added to them).
+SAMPLES = 41
+_LIB_SENT = False  # the viewer script goes into the first static output of a kernel only
+
+
+def bundle() -> str:
+    """The viewer script (three.js r187 and the viewer, minified): ``static/viewer.min.js``."""
+    return (STATIC / "viewer.min.js").read_text(encoding="utf-8")
+
+
+def vendor_info() -> dict:
+    """What the bundle contains: three.js version, npm integrity, SHA-256 of the files."""
+    return json.loads((STATIC / "VENDOR.json").read_text(encoding="utf-8"))
+
+
+_WIDGET_ESM = """
+export default {
+  render({ model, el }) {
+    el.classList.add('labkit-view');
+    const scene = Object.assign({}, model.get('scene'), { poses: model.get('poses'), twists: model.get('twists') });
+    const viewer = labkitView.mount(el, scene, { width: model.get('width'), height: model.get('height') });
+    if (!viewer) {
+      model.set('webgl', false);
+      model.save_changes();
+      let img = null;
+      const still = () => {
+        const src = model.get('fallback');
+        if (!src) return;
+        if (!img) { img = document.createElement('img'); img.className = 'labkit-view-fallback'; el.appendChild(img); }
+        img.src = src;
+      };
+      model.on('change:fallback', still);
+      still();
+      return () => model.off('change:fallback', still);
+    }
+    model.set('webgl', true);
+    model.save_changes();
+    el.labkitViewer = viewer;
+    const poses = () => viewer.setPoses(model.get('poses'));
+    const twists = () => viewer.setTwists(model.get('twists'));
+    const axes = () => viewer.setAxesVisible(model.get('show_axes'));
+    const clear = () => viewer.clearTrace();
+    model.on('change:poses', poses);
+    model.on('change:twists', twists);
+    model.on('change:show_axes', axes);
+    model.on('change:trace_epoch', clear);
+    axes();
+    return () => {
+      model.off('change:poses', poses); model.off('change:twists', twists);
+      model.off('change:show_axes', axes); model.off('change:trace_epoch', clear);
+      viewer.dispose();
+    };
+  }
+};
+"""
+
+_widget_class = None
+
+
+def _widget_cls():
+    """The anywidget class, made on first use (importing anywidget needs ipywidgets)."""
+    global _widget_class
+    if _widget_class is None:
+        import anywidget
+        import traitlets
+
+        class LabkitView(anywidget.AnyWidget):
+            """The browser half of a :class:`View` (scene once, then body poses)."""
+
+            _esm = bundle() + "\n" + _WIDGET_ESM
+            scene = traitlets.Dict().tag(sync=True)
+            poses = traitlets.Bytes().tag(sync=True)
+            twists = traitlets.Bytes(allow_none=True, default_value=None).tag(sync=True)
+            show_axes = traitlets.Bool(True).tag(sync=True)
+            trace_epoch = traitlets.Int(0).tag(sync=True)
+            width = traitlets.Int(640).tag(sync=True)
+            height = traitlets.Int(480).tag(sync=True)
+            webgl = traitlets.Bool(None, allow_none=True).tag(sync=True)
+            fallback = traitlets.Unicode("").tag(sync=True)
+
+        _widget_class = LabkitView
+    return _widget_class
+
+
+def _enable_colab_widgets() -> None:
+    """Colab shows third-party widgets only after ``enable_custom_widget_manager()``."""
+    if "google.colab" not in sys.modules:
+        return
+    try:
+        from google.colab import output
+    except ImportError:
+        return
+    enable = getattr(output, "enable_custom_widget_manager", None)
+    if callable(enable):
+        enable()
+
+
+def _png_data_uri(img: np.ndarray) -> str:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(img, np.uint8)).save(buf, format="PNG", optimize=True)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _still(model, data, width: int, height: int) -> tuple[str | None, str | None]:
+    """``(PNG data URI, None)`` of the model as labkit.render draws it, or ``(None, why)``."""
+    try:
+        from labkit import render
+
+        return _png_data_uri(render.render_image(model, data=data, width=width, height=height)), None
+    except Exception as exc:  # noqa: BLE001 - no OpenGL here: the view says so instead
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def _twist_array(twists, theta, k_expected: int | None = None) -> np.ndarray:
+    """Call ``twists(theta)`` and check it gives ``(6, k)`` finite numbers."""
+    t = _checks.as_float_array(twists(theta), "twists(theta)")
+    if t.ndim == 1 and t.shape[0] == 6:
+        t = t[:, None]
+    if t.ndim != 2 or t.shape[0] != 6:
+        raise ValueError(f"twists(theta) must return a (6, k) array of twists (omega; v), got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("twists(theta) returned a NaN or infinite entry")
+    if k_expected is not None and t.shape[1] != k_expected:
+        raise ValueError(f"twists(theta) returned {t.shape[1]} twists here and {k_expected} before")
+    return t
+
+
+class View:
+    """A model, its ``MjData`` and the browser view of them (see :func:`show`).
+
+    Shown when it ends a notebook cell (or with ``display(v)``). :attr:`theta` reads or
+    sets the driven joints (rad for hinges, m for slides); :meth:`update` re-sends
+    ``data`` after code changed ``data.qpos`` itself.
+    """
+
+    def __init__(self, model, data=None, *, joints=None, axes: bool = True, sites=True,
+                 trace: str | None = None, twists=None, width: int = 640, height: int = 480,
+                 max_faces: int | None = MAX_FACES, sliders: bool = True, static: bool | None = None,
+                 samples: int = SAMPLES, camera=None):
+        sim.check_model(model)
+        if data is None:
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+        check_data(model, data)
+        for name, val in (("axes", axes), ("sliders", sliders)):
+            if not isinstance(val, bool):
+                raise TypeError(f"{name} must be True or False, got {val!r}")
+        if static is not None and not isinstance(static, bool):
+            raise TypeError(f"static must be True, False or None (decide from labkit.mode), got {static!r}")
+        if twists is not None and not callable(twists):
+            raise TypeError("twists must be a function theta -> (6, k) array of twists (e.g. a space "
+                            f"Jacobian), got {type(twists).__name__}")
+        self.width = int(_checks.positive_number(width, "width"))
+        self.height = int(_checks.positive_number(height, "height"))
+        if not (isinstance(samples, (int, np.integer)) and not isinstance(samples, bool) and samples >= 2):
+            raise ValueError(f"samples must be an integer >= 2 (poses per joint sweep), got {samples!r}")
+        self.model, self.data = model, data
+        self.joint_ids = sim.joint_ids(model, joints)
+        self.joint_names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j)) for j in self.joint_ids)
+        self._qadr = model.jnt_qposadr[self.joint_ids].copy()
+        self._twists = twists
+        self._samples = int(samples)
+        self._sliders_wanted = sliders
+        mujoco.mj_kinematics(model, data)
+        if camera is None:
+            camera = self._workspace_camera()
+        self.scene = extract(model, data, sites=sites, trace=trace, max_faces=max_faces, camera=camera)
+        self.scene.camera["aspect"] = self.width / self.height
+        self._axes = axes
+        self._ntwist = None
+        self.static = (not mode.interactive()) if static is None else static
+        self.widget = None
+        self.sliders = None
+        self._renderer = None
+        if not self.static:
+            self._make_widget()
+
+    def _workspace_camera(self):
+        """A camera that sees the robot as the sliders move it: labkit.render's framing over
+        the current configuration and 63 random ones within 60 deg (or a tenth of the
+        robot's size, for slides) of it, inside the slider ranges."""
+        from labkit import render
+
+        theta = self.theta
+        rng = np.random.default_rng(0)
+        rows = [theta]
+        for _ in range(63):
+            th = theta.copy()
+            for i, j in enumerate(self.joint_ids):
+                lo, hi = self._range(int(j), float(theta[i]))
+                step = np.pi / 3 if int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) \
+                    else 0.1 * float(self.model.stat.extent)
+                th[i] = rng.uniform(max(lo, theta[i] - step), min(hi, theta[i] + step))
+            rows.append(th)
+        q = np.stack([sim.full_qpos(self.model, self._qadr, r, base=self.data.qpos) for r in rows])
+        return render.frame_camera(self.model, q)
+
+    def _range(self, j: int, value: float) -> tuple[float, float]:
+        """``(low, high)`` of joint id ``j`` for its slider (rad / m): its limits if it has
+        them, else a turn either way (hinge) or the robot's size (slide); always holding
+        ``value``."""
+        hinge = int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
+        if self.model.jnt_limited[j]:
+            lo, hi = (float(x) for x in self.model.jnt_range[j])
+        else:
+            size = float(self.model.stat.extent)
+            lo, hi = (-np.pi, np.pi) if hinge else (-size, size)
+        return min(lo, value), max(hi, value)
+
+    # --- state ------------------------------------------------------------------------
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Values ``(k,)`` of the driven joints in ``data.qpos`` (rad / m), a copy."""
+        return np.array(self.data.qpos[self._qadr], float)
+
+    @theta.setter
+    def theta(self, value) -> None:
+        th = _checks.as_float_array(value, "theta")
+        if th.shape != (len(self._qadr),):
+            raise ValueError(f"theta must have shape ({len(self._qadr)},) for joints "
+                             f"{', '.join(self.joint_names)}; got {th.shape}")
+        if not np.all(np.isfinite(th)):
+            raise ValueError("theta has a NaN or infinite entry")
+        self.data.qpos[self._qadr] = th
+        self.update()
+
+    def update(self) -> None:
+        """Run ``mj_kinematics`` on ``data`` and send the new body poses to the browser."""
+        mujoco.mj_kinematics(self.model, self.data)
+        if self.widget is None:
+            return
+        tw = self._twist_bytes(self.theta)
+        with self.widget.hold_sync():
+            self.widget.poses = body_poses(self.model, self.data).tobytes()
+            if tw is not None:
+                self.widget.twists = tw
+        if self.sliders is not None:
+            self._sync_sliders()
+        if self.widget.webgl is False:
+            self._send_still()
+
+    def clear_trace(self) -> None:
+        """Forget the path drawn so far (``trace``)."""
+        if self.widget is not None:
+            self.widget.trace_epoch += 1
+
+    @property
+    def axes(self) -> bool:
+        """Whether the joint axes are drawn."""
+        return self._axes
+
+    @axes.setter
+    def axes(self, on: bool) -> None:
+        if not isinstance(on, bool):
+            raise TypeError(f"axes must be True or False, got {on!r}")
+        self._axes = on
+        if self.widget is not None:
+            self.widget.show_axes = on
+
+    def _twist_bytes(self, theta) -> bytes | None:
+        if self._twists is None:
+            return None
+        t = _twist_array(self._twists, theta, self._ntwist)
+        self._ntwist = t.shape[1]
+        return np.ascontiguousarray(t.T, np.float32).tobytes()
+
+    # --- the widget -------------------------------------------------------------------
+
+    def _slider_spec(self, j: int, value: float) -> tuple[float, float, str]:
+        """``(low, high, unit)`` of joint id ``j`` in slider units (deg / m)."""
+        lo, hi = self._range(j, value)
+        hinge = int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
+        return (np.degrees(lo), np.degrees(hi), "deg") if hinge else (lo, hi, "m")
+
+    def _make_widget(self) -> None:
+        _enable_colab_widgets()
+        cls = _widget_cls()
+        payload = self.scene.to_json(binary=True)
+        tw = self._twist_bytes(self.theta)
+        self.widget = cls(scene=payload, poses=body_poses(self.model, self.data).tobytes(), twists=tw,
+                          show_axes=self._axes, width=self.width, height=self.height)
+        self.widget.observe(lambda change: change["new"] is False and self._send_still(), names="webgl")
+        if self._sliders_wanted:
+            import ipywidgets as widgets
+
+            self.sliders = []
+            for j, name, value in zip(self.joint_ids, self.joint_names, self.theta):
+                lo, hi, unit = self._slider_spec(int(j), float(value))
+                shown = np.degrees(value) if unit == "deg" else value
+                s = widgets.FloatSlider(value=float(shown), min=float(lo), max=float(hi),
+                                        step=0.5 if unit == "deg" else 0.001, description=name,
+                                        readout_format=".1f" if unit == "deg" else ".3f",
+                                        continuous_update=True, style={"description_width": "initial"},
+                                        layout=widgets.Layout(width=f"{max(self.width, 320)}px"))
+                s.observe(self._on_slider, names="value")
+                self.sliders.append(s)
+        self._syncing = False
+
+    def _on_slider(self, change) -> None:
+        if self._syncing:
+            return
+        values = [np.radians(s.value) if "deg" == self._unit(i) else s.value for i, s in enumerate(self.sliders)]
+        self.data.qpos[self._qadr] = values
+        self.update()
+
+    def _unit(self, i: int) -> str:
+        return "deg" if int(self.model.jnt_type[self.joint_ids[i]]) == int(mujoco.mjtJoint.mjJNT_HINGE) else "m"
+
+    def _sync_sliders(self) -> None:
+        self._syncing = True
+        try:
+            for i, (s, v) in enumerate(zip(self.sliders, self.theta)):
+                shown = float(np.degrees(v) if self._unit(i) == "deg" else v)
+                if abs(s.value - shown) > 1e-9:
+                    s.min, s.max = min(s.min, shown), max(s.max, shown)
+                    s.value = shown
+        finally:
+            self._syncing = False
+
+    def _send_still(self) -> None:
+        """No WebGL in the browser: send labkit.render's picture of the current state."""
+        from labkit import render
+
+        try:
+            if self._renderer is None:
+                self._renderer = render.RobotRenderer(self.model, self.width, self.height)
+            self.widget.fallback = _png_data_uri(self._renderer.render(data=self.data))
+        except Exception as exc:  # noqa: BLE001 - no OpenGL in the kernel either
+            self.widget.fallback = ""
+            print(f"labkit.view: no WebGL in the browser and no image from labkit.render ({exc})")
+
+    # --- the static page --------------------------------------------------------------
+
+    def sweep(self) -> dict:
+        """Poses along one sweep per driven joint, the others at the current ``theta``.
+
+        ``{"names", "units", "values": [(s_j,) ...], "home": [index of the current value],
+        "poses": [(s_j, nbody, 7) float32 ...], "twists": [(s_j, k, 6) ...] or None}``;
+        every pose is MuJoCo's (``mj_kinematics`` on a scratch ``MjData``).
+        """
+        scratch = mujoco.MjData(self.model)
+        scratch.qpos[:] = self.data.qpos
+        theta = self.theta
+        out = {"names": list(self.joint_names), "units": [], "values": [], "home": [], "poses": [],
+               "twists": [] if self._twists is not None else None}
+        for i, j in enumerate(self.joint_ids):
+            lo, hi, unit = self._slider_spec(int(j), float(theta[i]))
+            if unit == "deg":
+                lo, hi = np.radians(lo), np.radians(hi)
+            values = np.union1d(np.linspace(lo, hi, self._samples), [theta[i]])
+            poses, tws = [], []
+            for x in values:
+                th = theta.copy()
+                th[i] = x
+                scratch.qpos[self._qadr] = th
+                mujoco.mj_kinematics(self.model, scratch)
+                poses.append(body_poses(self.model, scratch))
+                if self._twists is not None:
+                    t = _twist_array(self._twists, th, self._ntwist)
+                    self._ntwist = t.shape[1]
+                    tws.append(np.ascontiguousarray(t.T, np.float32))
+            out["units"].append("rad" if unit == "deg" else "m")
+            out["values"].append(values)
+            out["home"].append(int(np.argmin(np.abs(values - theta[i]))))
+            out["poses"].append(np.stack(poses))
+            if tws:
+                out["twists"].append(np.stack(tws))
+        return out
+
+    def html(self, include_library: bool = True) -> str:
+        """The self-contained HTML of the static view (viewer script, scene, sweeps, and a
+        still image for browsers without WebGL). ``include_library=False`` leaves the
+        viewer script out, for a page that already has it."""
+        sweep = self.sweep() if self._sliders_wanted else None
+        still, why = _still(self.model, self.data, self.width, self.height)
+        return static_html(self.scene, body_poses(self.model, self.data), sweep=sweep,
+                           twists=self._twist_bytes(self.theta), still=still, still_error=why,
+                           include_library=include_library, axes=self._axes, title=self._title())
+
+    def save_html(self, path) -> Path:
+        """Write :meth:`html` as a page of its own to ``path``; returns the path."""
+        path = Path(path)
+        path.write_text("<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
+                        f"{_html.escape(self._title())}</title></head><body>{self.html()}</body></html>",
+                        encoding="utf-8")
+        return path
+
+    def _title(self) -> str:
+        name = self.model.names[:self.model.names.index(b"\0")].decode() if self.model.names else ""
+        return f"3D view of {name or 'the model'}"
+
+    def __repr__(self) -> str:
+        where = "static page" if self.static else "live widget"
+        return (f"View({self._title()}: {self.model.nbody - 1} bodies, {len(self.scene.geom_type)} geoms, "
+                f"{self.scene.faces} mesh triangles, joints {', '.join(self.joint_names)}; {where})")
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        text = repr(self)
+        if mode.run_mode() == "grading":
+            return {"text/plain": f"{self._title()} (not drawn while grading)"}
+        if self.static:
+            global _LIB_SENT
+            page = self.html(include_library=not _LIB_SENT)
+            _LIB_SENT = True
+            return {"text/html": page, "text/plain": text}
+        if self.sliders:
+            import ipywidgets as widgets
+
+            box = widgets.VBox([self.widget, *self.sliders])
+            return box._repr_mimebundle_(include=include, exclude=exclude)
+        return self.widget._repr_mimebundle_(include=include, exclude=exclude)
+
+    def close(self) -> None:
+        """Close the widget and the fallback renderer (if any)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        for w in [self.widget, *(self.sliders or [])]:
+            if w is not None:
+                w.close()
+
+
+def show(model, data=None, **options) -> View:
+    """A :class:`View` of ``model`` at ``data`` (default: a fresh ``MjData`` at ``qpos0``).
+
+    Shown when it ends a notebook cell. Options (all keyword):
+
+    ``joints``: names of the hinge/slide joints that get sliders and make up
+    :attr:`View.theta` (default: all of them, model order). ``axes`` (True): each joint's
+    axis, an arrow on its line. ``sites`` (True): site frames (x red, y green, z blue);
+    False or a list of names. ``trace``: a site or body whose path is drawn.
+    ``twists``: ``theta -> (6, k)`` twists (omega; v) in the world frame, drawn as screw
+    axes (purple), e.g. ``chain.jacobian``. ``width``/``height``
+    (px). ``max_faces``: triangle budget of the meshes (:data:`MAX_FACES`; None for all).
+    ``sliders`` (True). ``static``: True for the kernel-free HTML page, False for the live
+    widget, None (default) to decide from :func:`labkit.mode.interactive`. ``samples``:
+    poses per joint sweep in the static page. ``camera``: an ``mujoco.MjvCamera``.
+    """
+    return View(model, data, **options)
+
+
+def _script_text(s: str) -> str:
+    """Text safe inside a <script> element (no '</script')."""
+    return s.replace("</", "<\\/")
+
+
+def static_html(scene: Scene, poses: np.ndarray, *, sweep: dict | None = None, twists: bytes | None = None,
+                still: str | None = None, still_error: str | None = None, include_library: bool = True,
+                axes: bool = True, title: str = "3D view") -> str:
+    """HTML that draws ``scene`` at ``poses`` ``(nbody, 7)`` with no kernel and no network.
+
+    ``sweep``: :meth:`View.sweep` (sliders replay it); ``still``: a PNG data URI shown
+    until the viewer starts, and instead of it without WebGL or scripts.
+    """
+    vid = f"labkit-view-{uuid.uuid4().hex[:12]}"
+    data = scene.to_json(binary=False)
+    data["poses"] = base64.b64encode(np.asarray(poses, np.float32).tobytes()).decode("ascii")
+    data["twists"] = base64.b64encode(twists).decode("ascii") if twists else None
+    data["show_axes"] = axes
+    payload = {"scene": data, "fallback": None, "sweep": None}
+    if sweep is not None:
+        b64 = lambda a: base64.b64encode(np.ascontiguousarray(a, np.float32).tobytes()).decode("ascii")  # noqa: E731
+        payload["sweep"] = {
+            "names": sweep["names"], "units": sweep["units"], "home": sweep["home"],
+            "values": [np.asarray(v, float).round(6).tolist() for v in sweep["values"]],
+            "poses": [b64(p) for p in sweep["poses"]],
+            "twists": [b64(t) for t in sweep["twists"]] if sweep["twists"] else None,
+            "ntwist": int(sweep["twists"][0].shape[1]) if sweep["twists"] else 0,
+            "hint": "No kernel here: each slider replays poses MuJoCo computed along that joint's "
+                    "range, with the other joints where the notebook left them (moving one slider "
+                    "puts the others back). Drag to orbit, right-drag to pan, wheel to zoom.",
+        }
+    img = (f'<img class="labkit-view-still" alt="{_html.escape(title)}" src="{still}" style="max-width:100%">'
+           if still else f'<div class="labkit-view-note" title="{_html.escape(still_error or "")}">'
+                         f'{_html.escape(title)} (no still image: OpenGL was not available in the kernel).</div>')
+    lib = f"<script data-labkit-view-lib>{_script_text(bundle())}</script>\n" if include_library else ""
+    boot = f"""<script>(function () {{
+  var root = document.getElementById('{vid}');
+  if (!window.labkitView) {{
+    var p = document.createElement('div');
+    p.textContent = 'The 3D view needs the viewer script of the first 3D view of this notebook; run that cell again.';
+    root.appendChild(p); return;
+  }}
+  var payload = JSON.parse(document.getElementById('{vid}-data').textContent);
+  var still = root.querySelector('.labkit-view-still'), note = root.querySelector('.labkit-view-note');
+  if (labkitView.webglAvailable()) {{
+    if (still) {{ payload.fallback = still.src; still.remove(); }}
+    if (note) note.remove();
+  }} else {{
+    var p = document.createElement('div');
+    p.className = 'labkit-view-nowebgl';
+    p.textContent = labkitView.NO_WEBGL;
+    root.insertBefore(p, root.firstChild); return;
+  }}
+  root.labkitViewer = labkitView.mountStatic(root, payload);
+}})();</script>"""
+    return (f'<div class="labkit-view labkit-view-static" id="{vid}" data-title="{_html.escape(title)}">{img}</div>\n'
+            f"{lib}<script type=\"application/json\" id=\"{vid}-data\">{_script_text(json.dumps(payload))}</script>\n"
+            f"{boot}")

@@ -1,0 +1,430 @@
+// labkit.view's browser side: draws a MuJoCo scene sent by the kernel with three.js.
+//
+// The kernel sends the scene once (geoms, meshes, joints, sites: everything fixed in
+// its body's frame) and then only the body poses, nbody x (xpos[3], xquat[4] w-first),
+// MuJoCo's world frame (z up, metres). Each body is a three.js Group whose transform is
+// set from its pose; geoms, joint axes and site frames are children of their body, so
+// they move with it. The Jacobian columns (twists in the space frame) are the one
+// per-update overlay drawn in world coordinates.
+//
+// Built into labkit/view/static/viewer.min.js (an IIFE defining globalThis.labkitView)
+// by build.mjs; the widget and the static page both use that one file.
+
+import {
+  AmbientLight, ArrowHelper, AxesHelper, BoxGeometry, BufferAttribute, BufferGeometry,
+  CapsuleGeometry, Color, CylinderGeometry, DirectionalLight, DoubleSide, GridHelper, Group,
+  HemisphereLight, Line, LineBasicMaterial, LineDashedMaterial, Mesh, MeshPhongMaterial,
+  PerspectiveCamera, PlaneGeometry, Quaternion, Scene, SphereGeometry, Vector3, WebGLRenderer,
+  REVISION,
+} from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+
+export const THREE_REVISION = REVISION;
+const TRACE_MAX = 4096;
+
+/** True when this browser can create a WebGL context (WebGL2 or 1). */
+export function webglAvailable() {
+  try {
+    const c = document.createElement('canvas');
+    return !!(c.getContext('webgl2') || c.getContext('webgl'));
+  } catch (e) {
+    return false;
+  }
+}
+
+/** A typed array of `Type` from a base64 string, DataView, ArrayBuffer or typed array. */
+export function decode(x, Type) {
+  if (x == null) return null;
+  if (x instanceof Type) return x;
+  if (typeof x === 'string') {
+    const bin = atob(x);
+    const bytes = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+    return new Type(bytes.buffer);
+  }
+  if (x instanceof ArrayBuffer) return new Type(x.slice(0));
+  if (ArrayBuffer.isView(x)) {
+    const copy = x.buffer.slice(x.byteOffset, x.byteOffset + x.byteLength);
+    return new Type(copy);
+  }
+  throw new Error('labkit.view: cannot decode binary field of type ' + typeof x);
+}
+
+function quatWXYZ(q, out) {
+  return (out || new Quaternion()).set(q[1], q[2], q[3], q[0]);
+}
+
+function meshGeometry(m) {
+  const vert = decode(m.vert, Float32Array);
+  const face = decode(m.face, m.index === 'uint16' ? Uint16Array : Uint32Array);
+  const g = new BufferGeometry();
+  g.setAttribute('position', new BufferAttribute(vert, 3));
+  g.setIndex(new BufferAttribute(face, 1));
+  g.computeVertexNormals();
+  g.computeBoundingSphere();
+  return g;
+}
+
+// three.js builds capsules and cylinders along y; MuJoCo's are along z.
+function alongZ(g) { g.rotateX(Math.PI / 2); return g; }
+
+function geomGeometry(geom, meshes, extent) {
+  const s = geom.size;
+  switch (geom.type) {
+    case 'box': return new BoxGeometry(2 * s[0], 2 * s[1], 2 * s[2]);
+    case 'sphere': return new SphereGeometry(s[0], 24, 16);
+    case 'ellipsoid': return new SphereGeometry(1, 24, 16).scale(s[0], s[1], s[2]);
+    case 'capsule': return alongZ(new CapsuleGeometry(s[0], 2 * s[1], 8, 20));
+    case 'cylinder': return alongZ(new CylinderGeometry(s[0], s[0], 2 * s[1], 24));
+    case 'plane': {
+      // MuJoCo: a zero half-size means an infinite plane; draw it out to a few extents.
+      const hx = s[0] > 0 ? s[0] : 2 * extent, hy = s[1] > 0 ? s[1] : 2 * extent;
+      return new PlaneGeometry(2 * hx, 2 * hy);
+    }
+    case 'mesh': return meshes[geom.mesh];
+    default: return null;
+  }
+}
+
+/** Line through `p` along unit `d` from -len/2 to +len/2, dashed. */
+function axisLine(color, len) {
+  const g = new BufferGeometry().setFromPoints([new Vector3(0, 0, -len / 2), new Vector3(0, 0, len / 2)]);
+  const line = new Line(g, new LineDashedMaterial({ color, dashSize: len / 40, gapSize: len / 60 }));
+  line.computeLineDistances();
+  return line;
+}
+
+const Z = new Vector3(0, 0, 1);
+
+export class Viewer {
+  /**
+   * el: the element to draw into; scene: the kernel's scene dict (see labkit/view/scene.py).
+   * Throws when WebGL is missing (check webglAvailable() first).
+   */
+  constructor(el, scene, options = {}) {
+    this.el = el;
+    this.scene = scene;
+    this.nbody = scene.nbody;
+    this.frames = 0;
+    this.poseSeq = 0;
+    this.lastRender = 0;
+    const width = options.width || scene.width || 640, height = options.height || scene.height || 480;
+    const extent = scene.extent || 1;
+
+    const renderer = new WebGLRenderer({ antialias: options.antialias !== false, preserveDrawingBuffer: true });
+    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    renderer.setSize(width, height);
+    renderer.setClearColor(new Color(scene.background || '#eef1f5'));
+    this.renderer = renderer;
+    this.canvas = renderer.domElement;
+    this.canvas.classList.add('labkit-view-canvas');
+    this.canvas.style.display = 'block';
+    this.canvas.style.touchAction = 'none';
+    el.appendChild(this.canvas);
+
+    const world = new Scene();
+    this.world = world;
+    const cam = scene.camera;
+    const camera = new PerspectiveCamera(cam.fovy || 45, width / height, extent / 200, extent * 100);
+    camera.up.set(0, 0, 1);
+    const az = cam.azimuth * Math.PI / 180, elev = cam.elevation * Math.PI / 180;
+    const fwd = new Vector3(Math.cos(elev) * Math.cos(az), Math.cos(elev) * Math.sin(az), Math.sin(elev));
+    const lookat = new Vector3(...cam.lookat);
+    camera.position.copy(lookat).addScaledVector(fwd, -cam.distance);
+    camera.lookAt(lookat);
+    this.camera = camera;
+    world.add(camera);
+    // MuJoCo's headlight: a light that moves with the camera, plus some ambient fill.
+    const head = new DirectionalLight(0xffffff, 1.6);
+    head.position.set(0, 0, 1);
+    camera.add(head);
+    world.add(new HemisphereLight(0xffffff, 0x667080, 1.2));
+    world.add(new AmbientLight(0xffffff, 0.25));
+
+    const controls = new OrbitControls(camera, this.canvas);
+    controls.target.copy(lookat);
+    controls.enableDamping = false;
+    controls.update();
+    controls.addEventListener('change', () => this.requestRender());
+    this.controls = controls;
+
+    const meshes = (scene.meshes || []).map(meshGeometry);
+    this.bodies = [];
+    for (let b = 0; b < this.nbody; b++) {
+      const g = new Group();
+      g.matrixAutoUpdate = true;
+      world.add(g);
+      this.bodies.push(g);
+    }
+    const materials = new Map();
+    const material = (rgba) => {
+      const key = rgba.join(',');
+      if (!materials.has(key)) {
+        materials.set(key, new MeshPhongMaterial({
+          color: new Color(rgba[0], rgba[1], rgba[2]), opacity: rgba[3], transparent: rgba[3] < 1,
+          shininess: 30, specular: 0x222222, side: DoubleSide,
+        }));
+      }
+      return materials.get(key);
+    };
+    this.geomCount = 0;
+    for (const geom of scene.geoms) {
+      const geometry = geomGeometry(geom, meshes, extent);
+      if (!geometry) continue;
+      const mesh = new Mesh(geometry, material(geom.rgba));
+      mesh.position.set(...geom.pos);
+      quatWXYZ(geom.quat, mesh.quaternion);
+      mesh.name = geom.name || '';
+      this.bodies[geom.body].add(mesh);
+      this.geomCount++;
+      if (geom.type === 'plane') {
+        const hx = geom.size[0] > 0 ? geom.size[0] : 2 * extent;
+        const grid = new GridHelper(2 * hx, 20, 0x556677, 0x99a4b0);
+        grid.rotateX(Math.PI / 2);
+        grid.position.z = 1e-4 * extent;
+        mesh.add(grid);
+      }
+    }
+
+    // Joint axes: an arrow along the axis at the anchor, and the axis line through it
+    // (a hinge's screw axis is that line); both fixed in the joint's body.
+    this.axisHolders = [];
+    const arrowLen = 0.25 * extent;
+    for (const j of scene.joints || []) {
+      const color = j.type === 'hinge' ? 0xd9480f : 0x1c7ed6;
+      const holder = new Group();
+      holder.position.set(...j.pos);
+      holder.quaternion.setFromUnitVectors(Z, new Vector3(...j.axis).normalize());
+      holder.add(new ArrowHelper(Z, new Vector3(), arrowLen, color, 0.3 * arrowLen, 0.15 * arrowLen));
+      if (j.type === 'hinge') holder.add(axisLine(color, 1.2 * extent));
+      this.bodies[j.body].add(holder);
+      this.axisHolders.push(holder);
+    }
+    this.setAxesVisible(scene.show_axes !== false);
+
+    this.sites = [];
+    for (const s of scene.sites || []) {
+      const h = new AxesHelper(0.12 * extent);
+      h.position.set(...s.pos);
+      quatWXYZ(s.quat, h.quaternion);
+      h.name = s.name || '';
+      this.bodies[s.body].add(h);
+      this.sites.push(h);
+    }
+
+    // Twists (e.g. the columns of a space Jacobian): world-frame overlay.
+    this.twistGroup = new Group();
+    world.add(this.twistGroup);
+    this.twistLen = arrowLen;
+
+    // Trace of one point fixed in a body (a site or a body origin).
+    this.trace = scene.trace || null;
+    if (this.trace) {
+      const g = new BufferGeometry();
+      g.setAttribute('position', new BufferAttribute(new Float32Array(3 * TRACE_MAX), 3));
+      g.setDrawRange(0, 0);
+      this.traceLine = new Line(g, new LineBasicMaterial({ color: 0x2f9e44 }));
+      this.traceLine.frustumCulled = false;
+      this.traceCount = 0;
+      world.add(this.traceLine);
+    }
+
+    this._pending = false;
+    if (scene.poses) this.setPoses(scene.poses);
+    if (scene.twists) this.setTwists(scene.twists);
+    this.render();
+  }
+
+  setAxesVisible(on) {
+    for (const h of this.axisHolders) h.visible = on;
+    this.requestRender();
+  }
+
+  /** poses: nbody x 7 float32 (xpos, xquat w-first), as bytes, base64 or a typed array. */
+  setPoses(poses) {
+    const p = decode(poses, Float32Array);
+    if (p.length !== 7 * this.nbody) {
+      throw new Error(`labkit.view: ${p.length / 7} body poses for a model with ${this.nbody} bodies`);
+    }
+    for (let b = 0; b < this.nbody; b++) {
+      const o = 7 * b, g = this.bodies[b];
+      g.position.set(p[o], p[o + 1], p[o + 2]);
+      g.quaternion.set(p[o + 4], p[o + 5], p[o + 6], p[o + 3]);
+    }
+    this.poseSeq++;
+    if (this.trace) this._extendTrace();
+    this.requestRender();
+  }
+
+  _extendTrace() {
+    const b = this.bodies[this.trace.body];
+    b.updateMatrixWorld(true);
+    const v = new Vector3(...this.trace.pos).applyMatrix4(b.matrixWorld);
+    const attr = this.traceLine.geometry.getAttribute('position');
+    if (this.traceCount === TRACE_MAX) {  // full: drop the oldest half
+      attr.array.copyWithin(0, 3 * (TRACE_MAX / 2));
+      this.traceCount = TRACE_MAX / 2;
+    }
+    attr.setXYZ(this.traceCount++, v.x, v.y, v.z);
+    attr.needsUpdate = true;
+    this.traceLine.geometry.setDrawRange(0, this.traceCount);
+    this.traceLine.geometry.computeBoundingSphere();
+  }
+
+  clearTrace() {
+    if (!this.trace) return;
+    this.traceCount = 0;
+    this.traceLine.geometry.setDrawRange(0, 0);
+    this.requestRender();
+  }
+
+  /**
+   * twists: 6 x k float32 rows-first per twist, (omega, v) in the space frame. A twist
+   * with omega != 0 is drawn as its screw axis: the line through omega x v / |omega|^2
+   * along omega, with an arrow of length |omega|; one with omega = 0 as an arrow along v
+   * from the origin.
+   */
+  setTwists(twists) {
+    const t = decode(twists, Float32Array);
+    this.twistGroup.clear();
+    if (!t) { this.requestRender(); return; }
+    const color = 0x7048e8, len = this.twistLen;
+    for (let i = 0; i + 6 <= t.length; i += 6) {
+      const w = new Vector3(t[i], t[i + 1], t[i + 2]), v = new Vector3(t[i + 3], t[i + 4], t[i + 5]);
+      const holder = new Group();
+      const wn = w.length();
+      if (wn > 1e-9) {
+        const q = new Vector3().crossVectors(w, v).divideScalar(wn * wn);
+        holder.position.copy(q);
+        holder.quaternion.setFromUnitVectors(Z, w.clone().divideScalar(wn));
+        holder.add(new ArrowHelper(Z, new Vector3(), 1.15 * len * wn, color, 0.3 * len, 0.12 * len));
+        holder.add(axisLine(color, 1.4 * this.scene.extent));
+      } else if (v.length() > 1e-9) {
+        holder.quaternion.setFromUnitVectors(Z, v.clone().normalize());
+        holder.add(new ArrowHelper(Z, new Vector3(), 1.15 * len * v.length(), color, 0.3 * len, 0.12 * len));
+      }
+      this.twistGroup.add(holder);
+    }
+    this.requestRender();
+  }
+
+  requestRender() {
+    if (this._pending || this.disposed) return;
+    this._pending = true;
+    requestAnimationFrame(() => { this._pending = false; this.render(); });
+  }
+
+  render() {
+    if (this.disposed) return;
+    this.renderer.render(this.world, this.camera);
+    this.frames++;
+    this.lastRender = performance.now();
+    this.el.dispatchEvent(new CustomEvent('labkit-view-render', {
+      detail: { frame: this.frames, poseSeq: this.poseSeq, t: this.lastRender } }));
+  }
+
+  dispose() {
+    this.disposed = true;
+    this.controls.dispose();
+    this.renderer.dispose();
+    this.canvas.remove();
+  }
+}
+
+function note(el, text) {
+  const p = document.createElement('div');
+  p.className = 'labkit-view-note';
+  p.style.cssText = 'font: 13px sans-serif; color: #8a4b00; margin: 4px 0;';
+  p.textContent = text;
+  el.appendChild(p);
+  return p;
+}
+
+export const NO_WEBGL = 'WebGL is not available in this browser, so the 3D view cannot be drawn; '
+  + 'showing a still image rendered by MuJoCo instead.';
+
+/** Draw `scene` into `el`, or say why not; returns the Viewer or null. */
+export function mount(el, scene, options = {}) {
+  if (!webglAvailable()) {
+    note(el, NO_WEBGL);
+    return null;
+  }
+  try {
+    return new Viewer(el, scene, options);
+  } catch (e) {
+    note(el, 'labkit.view could not draw the scene: ' + e);
+    return null;
+  }
+}
+
+function fallbackImage(el, src) {
+  if (!src) return null;
+  const img = document.createElement('img');
+  img.className = 'labkit-view-fallback';
+  img.src = src;
+  img.style.maxWidth = '100%';
+  el.appendChild(img);
+  return img;
+}
+
+/**
+ * The static page (no kernel): `payload` = {scene, sweep: {values: [[...]...] per joint,
+ * poses: [base64 of nvalues x nbody x 7 float32] per joint, twists: [...] or null,
+ * q0: [...], names, units, labels}, fallback: data URI or null}. Each slider plays the
+ * poses MuJoCo computed along that joint's sweep with the other joints where the kernel
+ * left them; moving one slider puts the others back there.
+ */
+export function mountStatic(root, payload) {
+  const scene = payload.scene;
+  const viewBox = document.createElement('div');
+  root.appendChild(viewBox);
+  const viewer = mount(viewBox, scene);
+  if (!viewer) {
+    fallbackImage(root, payload.fallback);
+    return null;
+  }
+  const sweep = payload.sweep;
+  if (!sweep || !sweep.names.length) return viewer;
+  const box = document.createElement('div');
+  box.className = 'labkit-view-sliders';
+  box.style.cssText = 'font: 13px sans-serif; margin: 6px 0; display: grid; '
+    + 'grid-template-columns: max-content 320px 5em; gap: 2px 10px; align-items: center;';
+  root.appendChild(box);
+  const poses = sweep.poses.map(p => decode(p, Float32Array));
+  const twists = sweep.twists ? sweep.twists.map(t => decode(t, Float32Array)) : null;
+  const stride = 7 * scene.nbody;
+  const inputs = [], outs = [];
+  const label = (j, i) => {
+    const x = sweep.values[j][i];
+    return sweep.units[j] === 'rad' ? `${(x * 180 / Math.PI).toFixed(1)}°` : `${x.toFixed(3)} m`;
+  };
+  sweep.names.forEach((name, j) => {
+    const lab = document.createElement('label');
+    lab.textContent = name;
+    const input = document.createElement('input');
+    input.type = 'range';
+    input.min = 0; input.max = sweep.values[j].length - 1; input.step = 1;
+    input.value = sweep.home[j];
+    input.className = 'labkit-view-slider';
+    input.dataset.joint = name;
+    const out = document.createElement('span');
+    out.textContent = label(j, sweep.home[j]);
+    input.addEventListener('input', () => {
+      const i = Number(input.value);
+      inputs.forEach((other, k) => {
+        if (k !== j) { other.value = sweep.home[k]; outs[k].textContent = label(k, sweep.home[k]); }
+      });
+      out.textContent = label(j, i);
+      viewer.setPoses(poses[j].subarray(i * stride, (i + 1) * stride));
+      if (twists) viewer.setTwists(twists[j].subarray(i * 6 * sweep.ntwist, (i + 1) * 6 * sweep.ntwist));
+    });
+    inputs.push(input); outs.push(out);
+    box.append(lab, input, out);
+  });
+  const hint = document.createElement('div');
+  hint.className = 'labkit-view-hint';
+  hint.style.cssText = 'font: 12px sans-serif; color: #555; max-width: 640px;';
+  hint.textContent = sweep.hint;
+  root.appendChild(hint);
+  return viewer;
+}

@@ -1,0 +1,342 @@
+"""labkit.view in a real (headless) Chromium with WebGL: JupyterLab, and the static page.
+
+Chromium draws WebGL in software here (SwiftShader through ANGLE). The JupyterLab test
+runs ``tests/fixtures/view_demo.ipynb`` (the 3R arm, its screws and Jacobian twists) in
+student mode: the canvas must show the arm and dragging a joint slider must change it.
+The static test executes the same notebook headless, as the HTML site does (ci mode, so
+no widget), exports it with the site's own exporter and opens the file: orbiting with
+the mouse and moving a slider must change the picture, with no kernel and no request
+that leaves the page (Chromium's performance log lists every request).
+
+The JupyterLab and Selenium plumbing is tests/test_browser.py's. Screenshots land in
+``build/view/`` for a person to look at. Needs chromium and chromium-driver.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import test_browser as tb  # noqa: E402  (its JupyterLab and page helpers)
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO = REPO / "tests" / "fixtures" / "view_demo.ipynb"
+SHOTS = REPO / "build" / "view"
+START_TIMEOUT = tb.START_TIMEOUT
+
+pytestmark = pytest.mark.slow
+
+#: Chromium options for WebGL without a GPU: ANGLE on SwiftShader.
+WEBGL_ARGS = ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1200,1100",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
+              "--no-first-run", "--disable-background-networking", "--disable-component-update")
+
+
+def webgl_driver(perf_log: bool = False):
+    """A headless Chromium with software WebGL (and, with ``perf_log``, its network log)."""
+    pytest.importorskip("selenium")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    browser = next((shutil.which(n) for n in ("chromium", "chromium-browser") if shutil.which(n)), None)
+    chromedriver = shutil.which("chromedriver")
+    tb._need("chromium", browser)
+    tb._need("chromedriver (chromium-driver)", chromedriver)
+    options = webdriver.ChromeOptions()
+    options.binary_location = browser
+    for arg in WEBGL_ARGS:
+        options.add_argument(arg)
+    if perf_log:
+        options.set_capability("goog:loggingPrefs", {"performance": "ALL", "browser": "ALL"})
+    d = webdriver.Chrome(options=options, service=Service(chromedriver))
+    d.set_page_load_timeout(START_TIMEOUT)
+    return d
+
+
+@pytest.fixture(scope="module")
+def driver():
+    d = webgl_driver(perf_log=True)
+    yield d
+    d.quit()
+
+
+# A downsampled grey picture of a canvas (WebGL drawn with preserveDrawingBuffer) and its
+# spread; two pictures differ when enough of their pixels do.
+CANVAS_PICTURE = """
+    const c = arguments[0];
+    const t = document.createElement('canvas');
+    t.width = 96; t.height = 72;
+    const g = t.getContext('2d');
+    g.drawImage(c, 0, 0, t.width, t.height);
+    const d = g.getImageData(0, 0, t.width, t.height).data;
+    const grey = [];
+    let s = 0, s2 = 0;
+    for (let i = 0; i < d.length; i += 4) {
+        const y = 0.299 * d[i] + 0.587 * d[i + 1] + 0.114 * d[i + 2];
+        grey.push(Math.round(y)); s += y; s2 += y * y;
+    }
+    const n = grey.length, mean = s / n;
+    return {grey, std: Math.sqrt(Math.max(0, s2 / n - mean * mean)), w: c.width, h: c.height};"""
+
+WAIT_VIEWER = """
+    const root = arguments[0];
+    for (let i = 0; i < 200; i++) {
+        const el = root.querySelector('.labkit-view');
+        if (el && el.labkitViewer && el.labkitViewer.frames > 0) return true;
+        await new Promise(r => setTimeout(r, 100));
+    }
+    const el = root.querySelector('.labkit-view');
+    return el ? 'no viewer: ' + el.innerText.slice(0, 300) : 'no .labkit-view element';"""
+
+# Wait for the viewer of `root` to render a pose newer than `seq` (arguments[1]).
+WAIT_POSE = """
+    const el = arguments[0].querySelector('.labkit-view'), seq = arguments[1];
+    for (let i = 0; i < 300; i++) {
+        const v = el.labkitViewer;
+        if (v.poseSeq > seq && !v._pending) return v.poseSeq;
+        await new Promise(r => setTimeout(r, 50));
+    }
+    return null;"""
+
+
+def shot(element, name: str) -> Path:
+    """A screenshot of ``element`` in build/view/ (for a person to look at)."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    path = SHOTS / f"{name}.png"
+    element.screenshot(str(path))
+    return path
+
+
+def picture(driver, canvas) -> dict:
+    return tb.js(driver, "return (() => {" + CANVAS_PICTURE + "})();", canvas)
+
+
+def changed_pixels(a: dict, b: dict, level: int = 12) -> int:
+    """How many pixels of the downsampled pictures differ by more than ``level`` grey values."""
+    return sum(abs(x - y) > level for x, y in zip(a["grey"], b["grey"]))
+
+
+def check_drawn(pic: dict, where: str) -> None:
+    assert pic["w"] > 100 and pic["h"] > 100, f"{where}: canvas is {pic['w']}x{pic['h']}"
+    assert pic["std"] > tb.MIN_STD, f"{where}: the canvas is blank (grey std {pic['std']:.2f})"
+
+
+def drag(driver, element, dx: int, dy: int, steps: int = 8) -> None:
+    """A left-button mouse drag on ``element`` from its centre (real input events)."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    chain = ActionChains(driver, duration=20).move_to_element(element).click_and_hold()
+    for _ in range(steps):
+        chain.move_by_offset(dx // steps, dy // steps)
+    chain.release().perform()
+
+
+def requests_made(driver) -> list[str]:
+    """URLs of every request the page made since the last call (performance log)."""
+    urls = []
+    for entry in driver.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg.get("method") == "Network.requestWillBeSent":
+            urls.append(msg["params"]["request"]["url"])
+    return urls
+
+
+# --- JupyterLab -----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """JupyterLab in student mode on a copy of the demo notebook: ``(base_url, token)``."""
+    root = tmp_path_factory.mktemp("viewlab")
+    tb._blank_copy(DEMO, root / DEMO.name)
+    home = root.parent / "jupyter-home-view"
+    settings = home / "settings" / "@jupyterlab" / "apputils-extension"
+    settings.mkdir(parents=True)
+    (settings / "notification.jupyterlab-settings").write_text(json.dumps({"fetchNews": "false"}))
+    port, token = tb._free_port(), "labkit-view-test"
+    env = dict(os.environ, LABKIT_MODE="student", JUPYTER_CONFIG_DIR=str(home / "config"),
+               JUPYTER_RUNTIME_DIR=str(home / "runtime"), JUPYTERLAB_SETTINGS_DIR=str(home / "settings"),
+               JUPYTERLAB_WORKSPACES_DIR=str(home / "workspaces"))
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    log = open(SHOTS / "jupyter.log", "w")
+    cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}",
+           "--ServerApp.port_retries=0", "--ServerApp.ip=127.0.0.1", f"--IdentityProvider.token={token}",
+           f"--ServerApp.root_dir={root}", "--LabApp.expose_app_in_browser=True",
+           "--LabApp.news_url=None", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-root")
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        tb.wait_for("JupyterLab to answer", lambda: _answers(f"{base}/api/status?token={token}", proc),
+                    START_TIMEOUT)
+        yield base, token
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+def _answers(url: str, proc) -> bool:
+    if proc.poll() is not None:
+        pytest.fail(f"JupyterLab exited with {proc.returncode}; see {SHOTS / 'jupyter.log'}")
+    try:
+        with urllib.request.urlopen(url, timeout=5):
+            return True
+    except OSError:
+        return False
+
+
+def open_lab(driver, lab) -> None:
+    base, token = lab
+    driver.get(f"{base}/lab?token={token}")
+    tb.wait_for("JupyterLab to start in the browser",
+                lambda: driver.execute_script("return !!(window.jupyterapp && jupyterapp.shell)"), START_TIMEOUT)
+    tb.js(driver, "await jupyterapp.restored;", timeout=START_TIMEOUT)
+
+
+def run_notebook(driver, path: str) -> tuple[str, object]:
+    """Open ``path``, Run All, wait; returns ``(widget id, the notebook's DOM node)``."""
+    wid = tb.open_notebook(driver, path)
+    tb.command(driver, wid, "notebook:run-all-cells")
+    tb.wait_idle(driver, wid, f"Run All of {path}", tb.RUN_TIMEOUT)
+    code = tb.cells(driver, wid)
+    assert not tb.errors(code), f"{path}: {tb.errors(code)}"
+    return wid, tb.js(driver, tb._FIND + "return w.content.node;", wid)
+
+
+def test_jupyterlab_view_draws_and_its_slider_moves_the_arm(driver, lab):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+
+    open_lab(driver, lab)
+    wid, node = run_notebook(driver, DEMO.name)
+    cell = node.find_elements(By.CSS_SELECTOR, ".jp-Cell")[1]
+    driver.execute_script("arguments[0].scrollIntoView({block: 'start'});", cell)
+    ready = tb.js(driver, WAIT_VIEWER, cell, timeout=60)
+    assert ready is True, f"the 3D view did not start in JupyterLab: {ready}"
+    canvas = cell.find_element(By.CSS_SELECTOR, ".labkit-view canvas")
+    time.sleep(0.5)
+    before = picture(driver, canvas)
+    check_drawn(before, "JupyterLab")
+    shot(cell, "lab-before")
+
+    seq = tb.js(driver, "return arguments[0].querySelector('.labkit-view').labkitViewer.poseSeq;", cell)
+    handle = cell.find_elements(By.CSS_SELECTOR, ".widget-slider .noUi-handle")[1]  # joint2
+    handle.click()
+    for _ in range(30):
+        handle.send_keys(Keys.ARROW_RIGHT)
+    assert tb.js(driver, WAIT_POSE, cell, seq, timeout=60), "no new pose reached the view after the slider moved"
+    time.sleep(0.5)
+    after = picture(driver, canvas)
+    shot(cell, "lab-after-slider")
+    check_drawn(after, "JupyterLab after the slider")
+    assert changed_pixels(before, after) > 30, "moving joint 2's slider did not change the picture"
+
+    drag(driver, canvas, 160, 40)
+    time.sleep(0.5)
+    orbited = picture(driver, canvas)
+    shot(cell, "lab-after-orbit")
+    assert changed_pixels(after, orbited) > 30, "dragging on the canvas did not orbit the view"
+    assert not tb.errors(tb.cells(driver, wid)), "moving the slider raised in the kernel"
+    tb.js(driver, tb._FIND + "await w.sessionContext.shutdown(); w.dispose();", wid, timeout=60)
+
+
+# --- the static page ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def static_page():
+    """The demo notebook executed headless (ci mode) and exported as the site does."""
+    from labkit import execute
+
+    out = SHOTS / "site"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    os.environ.pop("LABKIT_MODE", None)
+    try:
+        nb, seconds, error = execute.execute(DEMO, timeout=300)
+    finally:
+        os.environ.pop("LABKIT_MODE", None)
+    assert error is None, f"the demo notebook failed headless: {error}"
+    kinds = [k for c in nb.cells if c.cell_type == "code" for o in c.outputs for k in o.get("data", {})]
+    assert "application/vnd.jupyter.widget-view+json" not in kinds, "a headless run must not create widgets"
+    execute.copy_mathjax(out)
+    body, _ = execute.page_exporter().from_notebook_node(nb)
+    page = out / "view_demo.html"
+    page.write_text(body, encoding="utf-8")
+    return page
+
+
+def test_static_page_orbits_and_moves_joints_offline(driver, static_page):
+    from selenium.webdriver.common.by import By
+
+    requests_made(driver)  # forget what came before
+    driver.get(static_page.as_uri())
+    root = driver.find_element(By.TAG_NAME, "body")
+    ready = tb.js(driver, WAIT_VIEWER, root, timeout=60)
+    assert ready is True, f"the static 3D view did not start: {ready}"
+    view = driver.find_element(By.CSS_SELECTOR, ".labkit-view")
+    driver.execute_script("arguments[0].scrollIntoView({block: 'start'});", view)
+    canvas = view.find_element(By.CSS_SELECTOR, "canvas")
+    time.sleep(0.3)
+    first = picture(driver, canvas)
+    check_drawn(first, "static page")
+    shot(view, "static-before")
+
+    drag(driver, canvas, -200, 60)
+    time.sleep(0.3)
+    orbited = picture(driver, canvas)
+    shot(view, "static-after-orbit")
+    assert changed_pixels(first, orbited) > 30, "dragging did not orbit the static view"
+
+    sliders = view.find_elements(By.CSS_SELECTOR, "input.labkit-view-slider")
+    assert [s.get_attribute("data-joint") for s in sliders] == ["joint1", "joint2", "joint3"]
+    seq = tb.js(driver, "return arguments[0].querySelector('.labkit-view').labkitViewer.poseSeq;", root)
+    driver.execute_script("const s = arguments[0]; s.value = 0; s.dispatchEvent(new Event('input'));", sliders[1])
+    assert tb.js(driver, WAIT_POSE, root, seq, timeout=30), "the slider did not move the arm"
+    time.sleep(0.3)
+    moved = picture(driver, canvas)
+    shot(view, "static-after-slider")
+    assert changed_pixels(orbited, moved) > 30, "moving joint 2's slider did not change the static picture"
+
+    urls = requests_made(driver)
+    assert urls, "the performance log recorded no request at all (not even the page)"
+    away = [u for u in urls if not u.startswith(("file:", "data:", "blob:"))]
+    assert not away, f"the static page made network requests: {away[:5]}"
+
+
+def test_static_page_without_webgl_shows_the_still_image(static_page):
+    """Chromium with WebGL switched off: the page says so and shows labkit.render's image."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = next(shutil.which(n) for n in ("chromium", "chromium-browser") if shutil.which(n))
+    for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-webgl",
+                "--disable-3d-apis", "--window-size=1000,900"):
+        options.add_argument(arg)
+    d = webdriver.Chrome(options=options, service=Service(shutil.which("chromedriver")))
+    try:
+        d.get(static_page.as_uri())
+        view = d.find_element(By.CSS_SELECTOR, ".labkit-view")
+        tb.wait_for("the no-WebGL note", lambda: "WebGL is not available" in view.text, 30)
+        stats = tb.js(d, tb._IMAGES, view, "img.labkit-view-still", timeout=30)
+        assert len(stats) == 1, "the still image should stay when WebGL is missing"
+        tb.check_images(stats, "static page without WebGL")
+        assert not view.find_elements(By.CSS_SELECTOR, "canvas")
+        shot(view, "static-no-webgl")
+    finally:
+        d.quit()
