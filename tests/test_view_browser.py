@@ -14,6 +14,7 @@ The JupyterLab and Selenium plumbing is tests/test_browser.py's. Screenshots lan
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -69,10 +70,12 @@ def driver():
     d.quit()
 
 
-# A downsampled grey picture of a canvas (WebGL drawn with preserveDrawingBuffer) and its
+# A downsampled grey picture of a view's canvas, drawn afresh, and its
 # spread; two pictures differ when enough of their pixels do.
 CANVAS_PICTURE = """
     const c = arguments[0];
+    const viewer = c.closest('.labkit-view').labkitViewer;
+    viewer.render();  // draw now: a WebGL canvas can be read in the task that drew it
     const t = document.createElement('canvas');
     t.width = 96; t.height = 72;
     const g = t.getContext('2d');
@@ -152,21 +155,19 @@ def requests_made(driver) -> list[str]:
 
 # --- JupyterLab -----------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def lab(tmp_path_factory):
-    """JupyterLab in student mode on a copy of the demo notebook: ``(base_url, token)``."""
-    root = tmp_path_factory.mktemp("viewlab")
-    tb._blank_copy(DEMO, root / DEMO.name)
-    home = root.parent / "jupyter-home-view"
+@contextlib.contextmanager
+def jupyterlab(root: Path, log_path: Path):
+    """JupyterLab in student mode serving ``root``; yields ``(base_url, token)``."""
+    home = root.parent / f"{root.name}-jupyter-home"
     settings = home / "settings" / "@jupyterlab" / "apputils-extension"
-    settings.mkdir(parents=True)
+    settings.mkdir(parents=True, exist_ok=True)
     (settings / "notification.jupyterlab-settings").write_text(json.dumps({"fetchNews": "false"}))
     port, token = tb._free_port(), "labkit-view-test"
     env = dict(os.environ, LABKIT_MODE="student", JUPYTER_CONFIG_DIR=str(home / "config"),
                JUPYTER_RUNTIME_DIR=str(home / "runtime"), JUPYTERLAB_SETTINGS_DIR=str(home / "settings"),
                JUPYTERLAB_WORKSPACES_DIR=str(home / "workspaces"))
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    log = open(SHOTS / "jupyter.log", "w")
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log = open(log_path, "w")
     cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}",
            "--ServerApp.port_retries=0", "--ServerApp.ip=127.0.0.1", f"--IdentityProvider.token={token}",
            f"--ServerApp.root_dir={root}", "--LabApp.expose_app_in_browser=True",
@@ -176,7 +177,7 @@ def lab(tmp_path_factory):
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT)
     base = f"http://127.0.0.1:{port}"
     try:
-        tb.wait_for("JupyterLab to answer", lambda: _answers(f"{base}/api/status?token={token}", proc),
+        tb.wait_for("JupyterLab to answer", lambda: _answers(f"{base}/api/status?token={token}", proc, log_path),
                     START_TIMEOUT)
         yield base, token
     finally:
@@ -189,9 +190,18 @@ def lab(tmp_path_factory):
         log.close()
 
 
-def _answers(url: str, proc) -> bool:
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """JupyterLab in student mode on a copy of the demo notebook: ``(base_url, token)``."""
+    root = tmp_path_factory.mktemp("viewlab")
+    tb._blank_copy(DEMO, root / DEMO.name)
+    with jupyterlab(root, SHOTS / "jupyter.log") as server:
+        yield server
+
+
+def _answers(url: str, proc, log_path: Path) -> bool:
     if proc.poll() is not None:
-        pytest.fail(f"JupyterLab exited with {proc.returncode}; see {SHOTS / 'jupyter.log'}")
+        pytest.fail(f"JupyterLab exited with {proc.returncode}; see {log_path}")
     try:
         with urllib.request.urlopen(url, timeout=5):
             return True

@@ -49,7 +49,7 @@ import mujoco  # noqa: E402
 
 from labkit.view.scene import MAX_FACES, Scene, body_poses, check_data, extract, frame_of  # noqa: E402
 
-__all__ = ["View", "show", "static_html", "bundle", "vendor_info", "MAX_FACES", "Scene", "extract",
+__all__ = ["View", "Row", "show", "row", "static_html", "bundle", "vendor_info", "MAX_FACES", "Scene", "extract",
            "body_poses", "frame_of", "SAMPLES"]
 
 STATIC = Path(__file__).parent / "static"
@@ -219,8 +219,10 @@ class View:
         self._samples = int(samples)
         self._sliders_wanted = sliders
         mujoco.mj_kinematics(model, data)
-        if camera is None:
-            camera = self._workspace_camera()
+        if camera is None:  # labkit.render's framing of the robot, with room to move
+            from labkit import render
+
+            camera = render.frame_camera(model, data=data, margin=1.3, aspect=self.width / self.height)
         self.scene = extract(model, data, sites=sites, trace=trace, max_faces=max_faces, camera=camera)
         self.scene.camera["aspect"] = self.width / self.height
         self._axes = axes
@@ -229,28 +231,10 @@ class View:
         self.widget = None
         self.sliders = None
         self._renderer = None
+        self._followers: list[View] = []
+        self._updating = False
         if not self.static:
             self._make_widget()
-
-    def _workspace_camera(self):
-        """A camera that sees the robot as the sliders move it: labkit.render's framing over
-        the current configuration and 63 random ones within 60 deg (or a tenth of the
-        robot's size, for slides) of it, inside the slider ranges."""
-        from labkit import render
-
-        theta = self.theta
-        rng = np.random.default_rng(0)
-        rows = [theta]
-        for _ in range(63):
-            th = theta.copy()
-            for i, j in enumerate(self.joint_ids):
-                lo, hi = self._range(int(j), float(theta[i]))
-                step = np.pi / 3 if int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) \
-                    else 0.1 * float(self.model.stat.extent)
-                th[i] = rng.uniform(max(lo, theta[i] - step), min(hi, theta[i] + step))
-            rows.append(th)
-        q = np.stack([sim.full_qpos(self.model, self._qadr, r, base=self.data.qpos) for r in rows])
-        return render.frame_camera(self.model, q)
 
     def _range(self, j: int, value: float) -> tuple[float, float]:
         """``(low, high)`` of joint id ``j`` for its slider (rad / m): its limits if it has
@@ -296,6 +280,13 @@ class View:
             self._sync_sliders()
         if self.widget.webgl is False:
             self._send_still()
+        if self._followers and not self._updating:
+            self._updating = True
+            try:
+                for other in self._followers:
+                    other.theta = self.theta
+            finally:
+                self._updating = False
 
     def clear_trace(self) -> None:
         """Forget the path drawn so far (``trace``)."""
@@ -461,12 +452,13 @@ class View:
             page = self.html(include_library=not _LIB_SENT)
             _LIB_SENT = True
             return {"text/html": page, "text/plain": text}
-        if self.sliders:
-            import ipywidgets as widgets
+        return self._ui()._repr_mimebundle_(include=include, exclude=exclude)
 
-            box = widgets.VBox([self.widget, *self.sliders])
-            return box._repr_mimebundle_(include=include, exclude=exclude)
-        return self.widget._repr_mimebundle_(include=include, exclude=exclude)
+    def _ui(self):
+        """The widget with its sliders (live views only)."""
+        import ipywidgets as widgets
+
+        return widgets.VBox([self.widget, *self.sliders]) if self.sliders else self.widget
 
     def close(self) -> None:
         """Close the widget and the fallback renderer (if any)."""
@@ -495,6 +487,46 @@ def show(model, data=None, **options) -> View:
     poses per joint sweep in the static page. ``camera``: an ``mujoco.MjvCamera``.
     """
     return View(model, data, **options)
+
+
+class Row:
+    """Views side by side (see :func:`row`); shown when it ends a notebook cell."""
+
+    def __init__(self, views, link: bool):
+        self.views = list(views)
+        if link:
+            for v in self.views:
+                v._followers = [o for o in self.views if o is not v]
+
+    def __repr__(self) -> str:
+        return "Row(" + ", ".join(repr(v) for v in self.views) + ")"
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        if mode.run_mode() == "grading":
+            return {"text/plain": " | ".join(v._title() for v in self.views) + " (not drawn while grading)"}
+        if all(v.static for v in self.views):
+            parts = [v._repr_mimebundle_()["text/html"] for v in self.views]
+            cells = "".join(f'<div style="flex: 0 0 auto">{p}</div>' for p in parts)
+            return {"text/html": f'<div class="labkit-view-row" style="display: flex; flex-wrap: wrap; '
+                                 f'gap: 12px; align-items: flex-start">{cells}</div>', "text/plain": repr(self)}
+        import ipywidgets as widgets
+
+        return widgets.HBox([v._ui() for v in self.views])._repr_mimebundle_(include=include, exclude=exclude)
+
+
+def row(*views: View, link: bool = True) -> Row:
+    """Show ``views`` side by side. ``link`` (live views): moving one view's joints moves
+    the others to the same ``theta`` (they must drive as many joints). In the static
+    page each view keeps its own sliders."""
+    if not views or not all(isinstance(v, View) for v in views):
+        raise TypeError("row takes one or more labkit.view.View objects (from view.show)")
+    if len({v.static for v in views}) > 1:
+        raise ValueError("row cannot mix live views and static pages; make them with the same static=")
+    if link and len({len(v.joint_ids) for v in views}) > 1:
+        raise ValueError("linked views must drive as many joints each: "
+                         + ", ".join(f"{v._title()}: {len(v.joint_ids)}" for v in views)
+                         + " (pass joints=[...] to view.show, or link=False)")
+    return Row(views, link)
 
 
 def _script_text(s: str) -> str:

@@ -37,7 +37,7 @@ __all__ = ["MAX_FACES", "GEOM_TYPES", "Scene", "extract", "body_poses", "check_d
 
 #: Triangle budget for all meshes of a scene together: what a software WebGL rasteriser
 #: (SwiftShader, a laptop without a GPU) still orbits smoothly.
-MAX_FACES = 60_000
+MAX_FACES = 24_000
 
 #: MuJoCo geom types the browser draws, by ``mjtGeom`` value.
 GEOM_TYPES = {
@@ -51,6 +51,7 @@ GEOM_TYPES = {
 }
 _JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)
+_QUADRIC_REACH = 0.3  # about how far quadric decimation gets on the Menagerie's CAD meshes
 _SIMPLIFIED: dict = {}  # content digest -> simplified (vert, face), so re-showing a model is quick
 
 
@@ -222,18 +223,55 @@ def _weld(vert: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unique.astype(np.float32), inverse.reshape(-1)[face].astype(np.uint32)
 
 
+def _cluster(vert: np.ndarray, face: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering: vertices in one cube of a ``cells``-per-side grid over the mesh
+    merge at their mean; triangles that collapse, or repeat, go."""
+    lo = vert.min(axis=0)
+    size = float((vert.max(axis=0) - lo).max()) or 1.0
+    ijk = np.minimum(((vert - lo) / size * cells).astype(np.int64), cells - 1)
+    key = (ijk[:, 0] * (cells + 1) + ijk[:, 1]) * (cells + 1) + ijk[:, 2]
+    _, inverse = np.unique(key, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    count = np.bincount(inverse).astype(np.float64)
+    merged = np.stack([np.bincount(inverse, vert[:, k]) / count for k in range(3)], axis=1)
+    f = inverse[face]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    f = f[np.sort(first)]
+    used, f = np.unique(f, return_inverse=True)
+    return merged[used].astype(np.float32), f.reshape(-1, 3).astype(np.uint32)
+
+
 def _simplify(vert: np.ndarray, face: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(vert, face)`` welded and reduced towards ``target`` triangles (quadric decimation;
-    it stops early where a further collapse would fold the surface)."""
+    """``(vert, face)`` welded and reduced to at most about ``target`` triangles.
+
+    Quadric decimation (``fast-simplification``) first; it keeps the shape best but stops
+    early where a further collapse would fold the surface (CAD parts with many thin
+    features stop at 1/4 to 1/3 of their triangles), so what is still over the target is then
+    vertex-clustered on the finest grid that meets it.
+    """
     key = hashlib.sha1(vert.tobytes() + face.tobytes() + str(target).encode()).hexdigest()
     if key not in _SIMPLIFIED:
         v, f = _weld(vert, face)
         if target < f.shape[0]:
             import fast_simplification
 
-            v2, f2 = fast_simplification.simplify(v.astype(np.float32), f.astype(np.int32),
-                                                  target_reduction=1.0 - target / f.shape[0])
+            # Asking for more than it can reach makes it iterate for seconds in vain.
+            reachable = max(int(target), int(_QUADRIC_REACH * f.shape[0]))
+            v2, f2 = fast_simplification.simplify(v.astype(np.float64), f.astype(np.int32),
+                                                  target_count=reachable)
             v, f = np.asarray(v2, np.float32), np.asarray(f2, np.uint32)
+        if f.shape[0] > 1.15 * target:
+            lo, hi, best = 2, 1024, None
+            while lo <= hi:  # the finest grid whose result meets the target
+                mid = (lo + hi) // 2
+                cand = _cluster(v, f, mid)
+                if cand[1].shape[0] <= target:
+                    best, lo = cand, mid + 1
+                else:
+                    hi = mid - 1
+            if best is not None and best[1].shape[0] >= 4:
+                v, f = best
         _SIMPLIFIED[key] = (v, f)
     return _SIMPLIFIED[key]
 

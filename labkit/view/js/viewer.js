@@ -12,8 +12,8 @@
 
 import {
   AmbientLight, ArrowHelper, AxesHelper, BoxGeometry, BufferAttribute, BufferGeometry,
-  CapsuleGeometry, Color, CylinderGeometry, DirectionalLight, DoubleSide, GridHelper, Group,
-  HemisphereLight, Line, LineBasicMaterial, LineDashedMaterial, Mesh, MeshPhongMaterial,
+  CapsuleGeometry, Color, CylinderGeometry, DirectionalLight, DoubleSide, FrontSide, GridHelper, Group,
+  HemisphereLight, Line, LineBasicMaterial, LineDashedMaterial, Mesh, MeshBasicMaterial, MeshLambertMaterial,
   PerspectiveCamera, PlaneGeometry, Quaternion, Scene, SphereGeometry, Vector3, WebGLRenderer,
   REVISION,
 } from 'three';
@@ -22,14 +22,30 @@ import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 export const THREE_REVISION = REVISION;
 const TRACE_MAX = 4096;
 
-/** True when this browser can create a WebGL context (WebGL2 or 1). */
-export function webglAvailable() {
+let probed = null;
+
+/** `{ok, renderer, software}`: can this browser create a WebGL context, and is it drawn
+ * by a CPU rasteriser (SwiftShader, llvmpipe), where multisampling costs half the frame rate? */
+export function webglInfo() {
+  if (probed) return probed;
+  probed = { ok: false, renderer: '', software: false };
   try {
     const c = document.createElement('canvas');
-    return !!(c.getContext('webgl2') || c.getContext('webgl'));
-  } catch (e) {
-    return false;
-  }
+    const g = c.getContext('webgl2') || c.getContext('webgl');
+    if (g) {
+      const ext = g.getExtension('WEBGL_debug_renderer_info');
+      const name = String(g.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : g.RENDERER));
+      probed = { ok: true, renderer: name, software: /swiftshader|llvmpipe|softpipe|software/i.test(name) };
+      const lose = g.getExtension('WEBGL_lose_context');
+      if (lose) lose.loseContext();
+    }
+  } catch (e) { /* no WebGL */ }
+  return probed;
+}
+
+/** True when this browser can create a WebGL context (WebGL2 or 1). */
+export function webglAvailable() {
+  return webglInfo().ok;
 }
 
 /** A typed array of `Type` from a base64 string, DataView, ArrayBuffer or typed array. */
@@ -96,6 +112,13 @@ function axisLine(color, len) {
 
 const Z = new Vector3(0, 0, 1);
 
+// A floor's colour: MuJoCo's material colour lifted towards white (the checker texture it
+// would carry is not drawn; a grid is).
+function floorColor(rgba) {
+  const c = new Color(rgba[0], rgba[1], rgba[2]);
+  return c.lerp(new Color(0xdde3ea), 0.75);
+}
+
 export class Viewer {
   /**
    * el: the element to draw into; scene: the kernel's scene dict (see labkit/view/scene.py).
@@ -111,8 +134,12 @@ export class Viewer {
     const width = options.width || scene.width || 640, height = options.height || scene.height || 480;
     const extent = scene.extent || 1;
 
-    const renderer = new WebGLRenderer({ antialias: options.antialias !== false, preserveDrawingBuffer: true });
-    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    // On a CPU rasteriser: no multisampling and one pixel per CSS pixel (each halves the
+    // cost of a frame there); a GPU gets both.
+    const software = webglInfo().software;
+    const antialias = options.antialias !== undefined ? options.antialias : !software;
+    const renderer = new WebGLRenderer({ antialias, preserveDrawingBuffer: !!options.preserveDrawingBuffer });
+    renderer.setPixelRatio(software ? 1 : Math.min(window.devicePixelRatio || 1, 2));
     renderer.setSize(width, height);
     renderer.setClearColor(new Color(scene.background || '#eef1f5'));
     this.renderer = renderer;
@@ -160,9 +187,11 @@ export class Viewer {
     const material = (rgba) => {
       const key = rgba.join(',');
       if (!materials.has(key)) {
-        materials.set(key, new MeshPhongMaterial({
+        materials.set(key, new MeshLambertMaterial({
+          // MuJoCo's geoms are closed and its meshes consistently wound: back faces are
+          // never seen, and not shading them halves the work on a CPU rasteriser.
           color: new Color(rgba[0], rgba[1], rgba[2]), opacity: rgba[3], transparent: rgba[3] < 1,
-          shininess: 30, specular: 0x222222, side: DoubleSide,
+          side: FrontSide,
         }));
       }
       return materials.get(key);
@@ -171,7 +200,11 @@ export class Viewer {
     for (const geom of scene.geoms) {
       const geometry = geomGeometry(geom, meshes, extent);
       if (!geometry) continue;
-      const mesh = new Mesh(geometry, material(geom.rgba));
+      // Planes (floors) fill much of the picture: unlit, so they cost little per pixel.
+      const mat = geom.type === 'plane'
+        ? new MeshBasicMaterial({ color: floorColor(geom.rgba), side: DoubleSide })
+        : material(geom.rgba);
+      const mesh = new Mesh(geometry, mat);
       mesh.position.set(...geom.pos);
       quatWXYZ(geom.quat, mesh.quaternion);
       mesh.name = geom.name || '';
@@ -253,7 +286,11 @@ export class Viewer {
     }
     this.poseSeq++;
     if (this.trace) this._extendTrace();
-    this.requestRender();
+    // A new configuration is drawn at once (not at the next animation frame) unless a
+    // frame was just drawn: that saves up to a frame of latency without drawing more
+    // often than the display can show.
+    if (performance.now() - this.lastRender > 16 && !this._pending) this.render();
+    else this.requestRender();
   }
 
   _extendTrace() {
