@@ -36,9 +36,11 @@ START_TIMEOUT = tb.START_TIMEOUT
 
 pytestmark = pytest.mark.slow
 
-#: Chromium options for WebGL without a GPU: ANGLE on SwiftShader.
+#: Chromium options for WebGL without a GPU, as on a machine without a GPU driver: WebGL
+#: by ANGLE on SwiftShader, the page composited in software (compositing through
+#: SwiftShader as well halves the frame rate).
 WEBGL_ARGS = ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1200,1100",
-              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-gpu-compositing",
               "--no-first-run", "--disable-background-networking", "--disable-component-update")
 
 

@@ -63,6 +63,7 @@ def test_view_is_a_live_widget_on_colab(runtime, checkout_snapshot, tmp_path):
     kinds = [k for o in nb.cells[2].outputs for k in o.get("data", {})]
     assert "application/vnd.jupyter.widget-view+json" in kinds, f"no widget on Colab: {kinds}"
     facts = dict(line.split(" ", 1) for line in _text(nb.cells[3]).splitlines())
-    assert facts["calls"] == "['enable_custom_widget_manager']", facts
+    # labkit asks for it; anywidget does too once google.colab.output is imported: once is enough
+    assert "enable_custom_widget_manager" in facts["calls"], facts
     assert facts["static"] == "False" and facts["python"].startswith("3.12."), facts
     assert str(runtime.parent.parent) in facts["anywidget"], "anywidget must come from the runtime's install"

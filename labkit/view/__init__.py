@@ -72,7 +72,8 @@ _WIDGET_ESM = """
 export default {
   render({ model, el }) {
     el.classList.add('labkit-view');
-    const scene = Object.assign({}, model.get('scene'), { poses: model.get('poses'), twists: model.get('twists') });
+    const scene = Object.assign({}, model.get('scene'), { poses: model.get('poses'), twists: model.get('twists'),
+                                  camera: model.get('camera'), width: model.get('width'), height: model.get('height') });
     const viewer = labkitView.mount(el, scene, { width: model.get('width'), height: model.get('height') });
     if (!viewer) {
       model.set('webgl', false);
@@ -124,6 +125,7 @@ def _widget_cls():
 
             _esm = bundle() + "\n" + _WIDGET_ESM
             scene = traitlets.Dict().tag(sync=True)
+            camera = traitlets.Dict().tag(sync=True)
             poses = traitlets.Bytes().tag(sync=True)
             twists = traitlets.Bytes(allow_none=True, default_value=None).tag(sync=True)
             show_axes = traitlets.Bool(True).tag(sync=True)
@@ -219,12 +221,11 @@ class View:
         self._samples = int(samples)
         self._sliders_wanted = sliders
         mujoco.mj_kinematics(model, data)
-        if camera is None:  # labkit.render's framing of the robot, with room to move
-            from labkit import render
-
-            camera = render.frame_camera(model, data=data, margin=1.3, aspect=self.width / self.height)
+        self._own_camera = camera is None
+        if camera is None:
+            camera = self._framing()
         self.scene = extract(model, data, sites=sites, trace=trace, max_faces=max_faces, camera=camera)
-        self.scene.camera["aspect"] = self.width / self.height
+        self._framed_qpos = data.qpos.copy()
         self._axes = axes
         self._ntwist = None
         self.static = (not mode.interactive()) if static is None else static
@@ -235,6 +236,24 @@ class View:
         self._updating = False
         if not self.static:
             self._make_widget()
+
+    def _framing(self):
+        """labkit.render's camera for the robot at ``data``, with room to move."""
+        from labkit import render
+
+        return render.frame_camera(self.model, data=self.data, margin=1.3, aspect=self.width / self.height)
+
+    def _reframe(self) -> None:
+        """Aim the camera at the configuration being shown, if code moved the joints since
+        the camera was set (e.g. ``v.theta = ...`` before the cell ends)."""
+        if not self._own_camera or np.array_equal(self.data.qpos, self._framed_qpos):
+            return
+        cam = self._framing()
+        self.scene.camera.update(azimuth=float(cam.azimuth), elevation=float(cam.elevation),
+                                 distance=float(cam.distance), lookat=[float(x) for x in cam.lookat])
+        self._framed_qpos = self.data.qpos.copy()
+        if self.widget is not None:
+            self.widget.camera = dict(self.scene.camera)
 
     def _range(self, j: int, value: float) -> tuple[float, float]:
         """``(low, high)`` of joint id ``j`` for its slider (rad / m): its limits if it has
@@ -326,7 +345,8 @@ class View:
         cls = _widget_cls()
         payload = self.scene.to_json(binary=True)
         tw = self._twist_bytes(self.theta)
-        self.widget = cls(scene=payload, poses=body_poses(self.model, self.data).tobytes(), twists=tw,
+        self.widget = cls(scene=payload, camera=dict(self.scene.camera),
+                          poses=body_poses(self.model, self.data).tobytes(), twists=tw,
                           show_axes=self._axes, width=self.width, height=self.height)
         self.widget.observe(lambda change: change["new"] is False and self._send_still(), names="webgl")
         if self._sliders_wanted:
@@ -420,11 +440,13 @@ class View:
         """The self-contained HTML of the static view (viewer script, scene, sweeps, and a
         still image for browsers without WebGL). ``include_library=False`` leaves the
         viewer script out, for a page that already has it."""
+        self._reframe()
         sweep = self.sweep() if self._sliders_wanted else None
         still, why = _still(self.model, self.data, self.width, self.height)
         return static_html(self.scene, body_poses(self.model, self.data), sweep=sweep,
                            twists=self._twist_bytes(self.theta), still=still, still_error=why,
-                           include_library=include_library, axes=self._axes, title=self._title())
+                           include_library=include_library, axes=self._axes, title=self._title(),
+                           size=(self.width, self.height))
 
     def save_html(self, path) -> Path:
         """Write :meth:`html` as a page of its own to ``path``; returns the path."""
@@ -447,6 +469,7 @@ class View:
         text = repr(self)
         if mode.run_mode() == "grading":
             return {"text/plain": f"{self._title()} (not drawn while grading)"}
+        self._reframe()
         if self.static:
             global _LIB_SENT
             page = self.html(include_library=not _LIB_SENT)
@@ -536,10 +559,11 @@ def _script_text(s: str) -> str:
 
 def static_html(scene: Scene, poses: np.ndarray, *, sweep: dict | None = None, twists: bytes | None = None,
                 still: str | None = None, still_error: str | None = None, include_library: bool = True,
-                axes: bool = True, title: str = "3D view") -> str:
+                axes: bool = True, title: str = "3D view", size: tuple[int, int] = (640, 480)) -> str:
     """HTML that draws ``scene`` at ``poses`` ``(nbody, 7)`` with no kernel and no network.
 
-    ``sweep``: :meth:`View.sweep` (sliders replay it); ``still``: a PNG data URI shown
+    ``sweep``: :meth:`View.sweep` (sliders replay it); ``size``: canvas (width, height)
+    in px; ``still``: a PNG data URI shown
     until the viewer starts, and instead of it without WebGL or scripts.
     """
     vid = f"labkit-view-{uuid.uuid4().hex[:12]}"
@@ -547,6 +571,7 @@ def static_html(scene: Scene, poses: np.ndarray, *, sweep: dict | None = None, t
     data["poses"] = base64.b64encode(np.asarray(poses, np.float32).tobytes()).decode("ascii")
     data["twists"] = base64.b64encode(twists).decode("ascii") if twists else None
     data["show_axes"] = axes
+    data["width"], data["height"] = (int(x) for x in size)
     payload = {"scene": data, "fallback": None, "sweep": None}
     if sweep is not None:
         b64 = lambda a: base64.b64encode(np.ascontiguousarray(a, np.float32).tobytes()).decode("ascii")  # noqa: E731

@@ -12,8 +12,8 @@
 
 import {
   AmbientLight, ArrowHelper, AxesHelper, BoxGeometry, BufferAttribute, BufferGeometry,
-  CapsuleGeometry, Color, CylinderGeometry, DirectionalLight, DoubleSide, FrontSide, GridHelper, Group,
-  HemisphereLight, Line, LineBasicMaterial, LineDashedMaterial, Mesh, MeshBasicMaterial, MeshLambertMaterial,
+  CapsuleGeometry, Color, CylinderGeometry, DirectionalLight, DoubleSide, FrontSide, Group,
+  HemisphereLight, Line, LineBasicMaterial, LineSegments, LineDashedMaterial, Mesh, MeshBasicMaterial, MeshLambertMaterial,
   PerspectiveCamera, PlaneGeometry, Quaternion, Scene, SphereGeometry, Vector3, WebGLRenderer,
   REVISION,
 } from 'three';
@@ -112,6 +112,24 @@ function axisLine(color, len) {
 
 const Z = new Vector3(0, 0, 1);
 
+/** Grid lines on a plane of half-sizes hx, hy (its own frame, z = 0), one segment per
+ * cell: long lines that pass behind the camera are clipped wrongly by some software
+ * rasterisers, short ones never are. */
+function floorGrid(hx, hy, n) {
+  const pts = [];
+  for (let i = 0; i <= n; i++) {
+    const x = -hx + 2 * hx * i / n, y = -hy + 2 * hy * i / n;
+    for (let j = 0; j < n; j++) {
+      const a = -hy + 2 * hy * j / n, b = -hy + 2 * hy * (j + 1) / n;
+      const c = -hx + 2 * hx * j / n, d = -hx + 2 * hx * (j + 1) / n;
+      pts.push(x, a, 0, x, b, 0, c, y, 0, d, y, 0);
+    }
+  }
+  const g = new BufferGeometry();
+  g.setAttribute('position', new BufferAttribute(new Float32Array(pts), 3));
+  return new LineSegments(g, new LineBasicMaterial({ color: 0x7d8a97 }));
+}
+
 // A floor's colour: MuJoCo's material colour lifted towards white (the checker texture it
 // would carry is not drawn; a grid is).
 function floorColor(rgba) {
@@ -202,7 +220,9 @@ export class Viewer {
       if (!geometry) continue;
       // Planes (floors) fill much of the picture: unlit, so they cost little per pixel.
       const mat = geom.type === 'plane'
-        ? new MeshBasicMaterial({ color: floorColor(geom.rgba), side: DoubleSide })
+        ? new MeshBasicMaterial({ color: floorColor(geom.rgba), side: DoubleSide,
+          // pushed back in depth, so the grid lines drawn on it never flicker into it
+          polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 })
         : material(geom.rgba);
       const mesh = new Mesh(geometry, mat);
       mesh.position.set(...geom.pos);
@@ -212,10 +232,8 @@ export class Viewer {
       this.geomCount++;
       if (geom.type === 'plane') {
         const hx = geom.size[0] > 0 ? geom.size[0] : 2 * extent;
-        const grid = new GridHelper(2 * hx, 20, 0x556677, 0x99a4b0);
-        grid.rotateX(Math.PI / 2);
-        grid.position.z = 1e-4 * extent;
-        mesh.add(grid);
+        const hy = geom.size[1] > 0 ? geom.size[1] : 2 * extent;
+        mesh.add(floorGrid(hx, hy, 20));
       }
     }
 
@@ -460,7 +478,7 @@ export function mountStatic(root, payload) {
   });
   const hint = document.createElement('div');
   hint.className = 'labkit-view-hint';
-  hint.style.cssText = 'font: 12px sans-serif; color: #555; max-width: 640px;';
+  hint.style.cssText = `font: 12px sans-serif; color: #555; max-width: ${scene.width || 640}px;`;
   hint.textContent = sweep.hint;
   root.appendChild(hint);
   return viewer;
