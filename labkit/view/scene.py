@@ -37,7 +37,7 @@ __all__ = ["MAX_FACES", "GEOM_TYPES", "Scene", "extract", "body_poses", "check_d
 
 #: Triangle budget for all meshes of a scene together: what a software WebGL rasteriser
 #: (SwiftShader, a laptop without a GPU) still orbits smoothly.
-MAX_FACES = 24_000
+MAX_FACES = 12_000
 
 #: MuJoCo geom types the browser draws, by ``mjtGeom`` value.
 GEOM_TYPES = {

@@ -157,7 +157,7 @@ export class Viewer {
     const software = webglInfo().software;
     const antialias = options.antialias !== undefined ? options.antialias : !software;
     const renderer = new WebGLRenderer({ antialias, preserveDrawingBuffer: !!options.preserveDrawingBuffer });
-    renderer.setPixelRatio(software ? 1 : Math.min(window.devicePixelRatio || 1, 2));
+    renderer.setPixelRatio(options.pixelRatio || (software ? 1 : Math.min(window.devicePixelRatio || 1, 2)));
     renderer.setSize(width, height);
     renderer.setClearColor(new Color(scene.background || '#eef1f5'));
     this.renderer = renderer;
