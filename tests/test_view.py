@@ -302,7 +302,7 @@ def test_vendored_bundle_matches_its_record():
     assert hashlib.sha256((static / "viewer.min.js").read_bytes()).hexdigest() == info["bundle_sha256"]
     source = static.parent / "js" / "viewer.js"
     assert hashlib.sha256(source.read_bytes()).hexdigest() == info["source_sha256"], (
-        "viewer.js changed but static/viewer.min.js was not rebuilt: cd labkit/view/js && npm ci && npm run build")
+        "viewer.js changed but static/viewer.min.js was not rebuilt: node labkit/view/js/build.mjs")
     assert info["three"]["version"] == "0.187.0" and info["three"]["license"] == "MIT"
     assert info["three"]["integrity"].startswith("sha512-")
     assert "MIT License" in (static / "LICENSE.three.txt").read_text()
