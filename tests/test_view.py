@@ -345,3 +345,18 @@ def test_row_of_static_views_is_one_html_block(three_r):
     r = view.row(view.show(three_r, static=True), view.show(three_r, static=True, axes=False))
     page = r._repr_mimebundle_()["text/html"]
     assert page.count('class="labkit-view labkit-view-static"') == 2 and "labkit-view-row" in page
+
+
+def test_sliders_sit_on_their_step_grid_and_a_snap_does_not_move_the_joint():
+    pytest.importorskip("anywidget")
+    model = _menagerie("robotstudio_so101")
+    v = view.show(model, static=False, joints=["elbow_flex"])
+    s = v.sliders[0]
+    assert s.min <= np.degrees(model.jnt_range[2, 0]) and s.max >= np.degrees(model.jnt_range[2, 1])
+    assert abs(s.min / s.step - round(s.min / s.step)) < 1e-6, "min must be on the step grid, or 0 snaps off"
+    v.theta = [np.radians(57.29578)]      # between two slider steps
+    s.value = 57.3                         # what the slider shows: the snapped value
+    assert v.theta[0] == pytest.approx(np.radians(57.29578)), "a snap must not change the joint"
+    s.value = 60.0                         # a real move
+    assert v.theta[0] == pytest.approx(np.radians(60.0))
+    v.close()

@@ -248,8 +248,7 @@ def test_jupyterlab_view_draws_and_its_slider_moves_the_arm(driver, lab):
     seq = tb.js(driver, "return arguments[0].querySelector('.labkit-view').labkitViewer.poseSeq;", cell)
     handle = cell.find_elements(By.CSS_SELECTOR, ".widget-slider .noUi-handle")[1]  # joint2
     handle.click()
-    for _ in range(30):
-        handle.send_keys(Keys.ARROW_RIGHT)
+    handle.send_keys(Keys.END)  # to the end of its range (noUiSlider's keyboard support)
     assert tb.js(driver, WAIT_POSE, cell, seq, timeout=60), "no new pose reached the view after the slider moved"
     time.sleep(0.5)
     after = picture(driver, canvas)

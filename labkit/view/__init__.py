@@ -334,11 +334,19 @@ class View:
 
     # --- the widget -------------------------------------------------------------------
 
+    #: Slider steps: degrees for hinges, metres for slides.
+    STEP = {"deg": 0.1, "m": 0.001}
+
     def _slider_spec(self, j: int, value: float) -> tuple[float, float, str]:
-        """``(low, high, unit)`` of joint id ``j`` in slider units (deg / m)."""
+        """``(low, high, unit)`` of joint id ``j`` in slider units (deg / m), on the step grid
+        (a slider snaps its value to ``low + k * step``)."""
         lo, hi = self._range(j, value)
         hinge = int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
-        return (np.degrees(lo), np.degrees(hi), "deg") if hinge else (lo, hi, "m")
+        unit = "deg" if hinge else "m"
+        if hinge:
+            lo, hi = np.degrees(lo), np.degrees(hi)
+        step = self.STEP[unit]
+        return float(np.floor(lo / step + 1e-9) * step), float(np.ceil(hi / step - 1e-9) * step), unit
 
     def _make_widget(self) -> None:
         _enable_colab_widgets()
@@ -357,7 +365,7 @@ class View:
                 lo, hi, unit = self._slider_spec(int(j), float(value))
                 shown = np.degrees(value) if unit == "deg" else value
                 s = widgets.FloatSlider(value=float(shown), min=float(lo), max=float(hi),
-                                        step=0.5 if unit == "deg" else 0.001, description=name,
+                                        step=self.STEP[unit], description=name,
                                         readout_format=".1f" if unit == "deg" else ".3f",
                                         continuous_update=True, style={"description_width": "initial"},
                                         layout=widgets.Layout(width=f"{max(self.width, 320)}px"))
@@ -366,10 +374,17 @@ class View:
         self._syncing = False
 
     def _on_slider(self, change) -> None:
+        """A slider moved: set its joint (only), run the kinematics, send the poses. A change
+        within half a step of the joint's value is the slider snapping a value it cannot
+        show exactly to its grid, not a move: the joint keeps its value."""
         if self._syncing:
             return
-        values = [np.radians(s.value) if "deg" == self._unit(i) else s.value for i, s in enumerate(self.sliders)]
-        self.data.qpos[self._qadr] = values
+        i = next(k for k, s in enumerate(self.sliders) if s is change["owner"])
+        deg = self._unit(i) == "deg"
+        current = float(np.degrees(self.theta[i]) if deg else self.theta[i])
+        if abs(change["new"] - current) <= 0.5 * self.STEP[self._unit(i)] + 1e-9:
+            return
+        self.data.qpos[self._qadr[i]] = np.radians(change["new"]) if deg else change["new"]
         self.update()
 
     def _unit(self, i: int) -> str:
@@ -413,9 +428,8 @@ class View:
         out = {"names": list(self.joint_names), "units": [], "values": [], "home": [], "poses": [],
                "twists": [] if self._twists is not None else None}
         for i, j in enumerate(self.joint_ids):
-            lo, hi, unit = self._slider_spec(int(j), float(theta[i]))
-            if unit == "deg":
-                lo, hi = np.radians(lo), np.radians(hi)
+            lo, hi = self._range(int(j), float(theta[i]))
+            unit = self._unit(i)
             values = np.union1d(np.linspace(lo, hi, self._samples), [theta[i]])
             poses, tws = [], []
             for x in values:
