@@ -212,8 +212,9 @@ def _requirement_name(req: str) -> str:
 def student_pyproject(text: str) -> str:
     """The student repository's ``pyproject.toml`` from this repository's (``text``).
 
-    ``[build-system]``, ``[project]`` (the package and its dependencies) and the package
-    discovery are kept as they are; the extras become ``notebooks`` (as here) and ``test``
+    ``[build-system]``, ``[project]`` (the package and its dependencies), the package
+    discovery and the package data (the visible checks' expected data, the live view's
+    script: a ``pip install`` from the student repository needs them) are kept as they are; the extras become ``notebooks`` (as here) and ``test``
     (``labkit[notebooks]`` and, of this ``test`` extra, only the tools the student's tests
     use); the test settings are the student's own (its tests, labkit's docstring examples).
     """
@@ -228,7 +229,7 @@ def student_pyproject(text: str) -> str:
         header = re.match(r"^\[([^\[\]]+)\]\s*$", line)
         if header:
             table = header.group(1).strip()
-        if table in ("build-system", "project", "tool.setuptools.packages.find"):
+        if table in ("build-system", "project", "tool.setuptools.packages.find", "tool.setuptools.package-data"):
             keep.append(line)
     body = "\n".join(keep).rstrip() + "\n"
     return body + f"""

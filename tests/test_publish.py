@@ -98,6 +98,10 @@ def test_student_pyproject_is_its_own(tree):
     pytest_cfg = theirs["tool"]["pytest"]["ini_options"]
     assert "nbval" not in pytest_cfg["addopts"] and "notebooks/source" not in pytest_cfg["testpaths"]
     assert all((tree / p).is_dir() for p in pytest_cfg["testpaths"])
+    # A pip install from the student repository (Colab) brings the expected data and the viewer.
+    assert theirs["tool"]["setuptools"]["package-data"] == mine["tool"]["setuptools"]["package-data"]
+    assert list((tree / "labkit" / "grading" / "expected_data").glob("*.json"))
+    assert (tree / "labkit" / "view" / "static" / "viewer.min.js").is_file()
 
 
 def test_student_readme_is_generated_from_lab_toml(tree):
