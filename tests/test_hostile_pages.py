@@ -41,7 +41,7 @@ from traitlets.config import Config
 from labkit.grading import pages
 
 # Reused from the other end-to-end tests: the browser, the course copy and its submissions.
-from test_browser import _free_port, driver  # noqa: F401  (driver: a fixture)
+from test_browser import _free_port, driver, stop  # noqa: F401  (driver: a fixture)
 from test_nbgrader_roundtrip import ASSIGNMENT, SOURCE, course_copy, variants  # noqa: F401  (course_copy: a fixture)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -662,12 +662,7 @@ def formgrader(graded, tmp_path_factory):
         _wait("the formgrader's server", up, timeout=180)
         yield base, token
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop(proc)
         log.close()
 
 

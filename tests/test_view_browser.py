@@ -170,12 +170,7 @@ def jupyterlab(root: Path, log_path: Path):
                JUPYTERLAB_WORKSPACES_DIR=str(home / "workspaces"))
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log = open(log_path, "w")
-    cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}",
-           "--ServerApp.port_retries=0", "--ServerApp.ip=127.0.0.1", f"--IdentityProvider.token={token}",
-           f"--ServerApp.root_dir={root}", "--LabApp.expose_app_in_browser=True",
-           "--LabApp.news_url=None", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        cmd.append("--allow-root")
+    cmd = tb.lab_command(port, token, root)
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT)
     base = f"http://127.0.0.1:{port}"
     try:
@@ -183,12 +178,7 @@ def jupyterlab(root: Path, log_path: Path):
                     START_TIMEOUT)
         yield base, token
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        tb.stop(proc)
         log.close()
 
 
