@@ -37,15 +37,27 @@ class Rules:
         return bool(self.names or self.modules)
 
 
-#: labkit's ready-made kinematics: POE and Jacobian functions, Chain and the robot models,
-#: MuJoCo shortcuts, the graders' own references; and the same from modern_robotics.
+def _lab_ready_made() -> frozenset[str]:
+    """The lab's own ready-made answers (``[grading] ready_made`` of its ``lab.toml``: the
+    robot constructors of the graded arms); none where no lab file is found (a student's
+    kernel on Colab), where the modules they live in are watched all the same."""
+    from labkit import lab_info
+
+    try:
+        return frozenset(lab_info.current().ready_made)
+    except (lab_info.LabNotFoundError, ValueError):
+        return frozenset()
+
+
+#: labkit's ready-made kinematics: POE and Jacobian functions, Chain and the MuJoCo shortcuts,
+#: the grading itself and the answer key, the same from modern_robotics; and the lab's own
+#: ready-made answers (its ``lab.toml``).
 READY_MADE = Rules(
     names=frozenset({
         "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd", "fk_and_jacobian",
-        "Chain", "robots", "sim", "urdf", "grading", "chain", "Kinematics", "from_mujoco",
-        "six_r", "three_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e",
-        "modern_robotics", "FKinSpace", "FKinBody", "JacobianSpace", "JacobianBody", "harvest",
-    }),
+        "Chain", "robots", "sim", "urdf", "grading", "chain", "Kinematics", "chain_from_model",
+        "answers", "harvest", "modern_robotics", "FKinSpace", "FKinBody", "JacobianSpace", "JacobianBody",
+    }) | _lab_ready_made(),
     modules=("labkit.chain", "labkit.robots", "labkit.sim", "labkit.urdf", "labkit.grading",
              "modern_robotics"),
     why="the point is to write it yourself: use numpy and labkit's Lie-group helpers "
