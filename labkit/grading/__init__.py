@@ -30,18 +30,21 @@ The package, by concern:
 * :mod:`~labkit.grading.configs` — public and hidden (secret-derived) configurations.
 * :mod:`~labkit.grading.expected` — named references: the answer key
   (:mod:`labkit.grading.answers`, instructor-only) or expected data built at release time.
-* :mod:`~labkit.grading.checks` — the test-cell API above.
+* :mod:`~labkit.grading.checks` — the test-cell API above; :func:`check` runs any
+  :class:`Problem` (a new kind is a subclass, see docs/authoring.md), and
+  :func:`course_cell` marks a notebook cell of course helpers as not the student's code.
 """
 
 from labkit.grading.checks import (CALL_TIMEOUT, CHECK_BUDGET, CheckFailed, check, check_jacobian,
-                                   check_pose, check_screws)
+                                   check_pose, check_screws, course_cell)
 from labkit.grading.configs import Config, as_configs, hidden_configs, named_configs, random_configs
-from labkit.grading.problems import (JACOBIAN_TOL, POSE_TOL, FrameReference, JacobianProblem, ModelFrame,
+from labkit.grading.problems import (JACOBIAN_TOL, POSE_TOL, Case, Finding, FrameReference, JacobianProblem, ModelFrame,
                                      PoseProblem, Problem, ScrewsProblem, SiteReference, menagerie_site,
-                                     model_frame)
+                                     Verdict, model_frame)
 from labkit.grading.rules import NO_RULES, READY_MADE, Rules
 
-__all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "Config",
+__all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "course_cell", "Case",
+           "Finding", "Verdict", "Config",
            "named_configs", "hidden_configs", "random_configs", "as_configs", "Problem", "PoseProblem",
            "JacobianProblem", "ScrewsProblem", "FrameReference", "SiteReference", "ModelFrame", "menagerie_site",
            "model_frame", "Rules", "READY_MADE",

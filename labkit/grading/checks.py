@@ -34,7 +34,7 @@ from labkit.grading.rules import READY_MADE, Rules, violations
 from labkit.grading.runner import Call, run_calls
 
 __all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "decide",
-           "Planned", "CALL_TIMEOUT", "CHECK_BUDGET", "find_function"]
+           "Planned", "CALL_TIMEOUT", "CHECK_BUDGET", "find_function", "course_cell"]
 
 #: Seconds one call of the student's function may take. A correct solution takes
 #: milliseconds; loading a MuJoCo model inside the function ~1 s.
@@ -67,8 +67,53 @@ class Planned:
     nargs: int = field(default=1)
 
 
-_COURSE_CELL = re.compile(r"\bgrading\.check(_pose|_jacobian|_screws)?\(|labkit\.grading\.harvest|"
-                          r"labkit\.notebook\.setup\(")
+#: The course's own cells run in this kernel (their source text): what :func:`_kernel_sources`
+#: leaves out of the student's code. A cell joins when it calls a check (every check
+#: registers the cell it runs in) or calls :func:`course_cell`.
+_COURSE_CELLS: set[str] = set()
+#: Names of the functions that checks run in this kernel were asked to test.
+_CHECKED_NAMES: set[str] = set()
+#: Course cells that call no check: the setup cell (``labkit.notebook.setup``) and the
+#: grader's harvest cell. Every other course cell registers itself.
+_INFRASTRUCTURE = re.compile(r"\blabkit\.grading\.harvest\b|\blabkit\.notebook\.setup\(")
+
+
+def _shell():
+    try:
+        from IPython import get_ipython
+    except ImportError:  # pragma: no cover
+        return None
+    return get_ipython()
+
+
+def _current_cell() -> str | None:
+    """The source of the cell IPython is running now (its current input), or None outside IPython.
+
+    IPython stores a cell's input in ``In`` before running it, so the last entry is the
+    cell that is running; a function defined elsewhere and called from that cell (a
+    course's wrapper such as ``check_ik``) sees the calling cell, as it should.
+    """
+    shell = _shell()
+    cells = shell.user_ns.get("In") if shell is not None else None
+    if not cells or not isinstance(cells[-1], str):
+        return None
+    return cells[-1]
+
+
+def course_cell() -> None:
+    """Mark the running notebook cell as the course's own code, not the student's.
+
+    A course cell that calls a check (a test cell) is marked by the check itself; a cell
+    that only defines course helpers (a problem kind, a check wrapper) calls this, so that
+    the rules that judge the student's code (:mod:`labkit.grading.rules`) do not read it.
+    Only the student's own feedback depends on it: the trusted grader tells course cells
+    from the instructor's notebook. Outside IPython (a script, the trusted planner) it does
+    nothing.
+    """
+    src = _current_cell()
+    if src is not None and src.strip():
+        _COURSE_CELLS.add(src)
+
 
 #: Set by the trusted planner: checks append to this list instead of running.
 planning: contextvars.ContextVar[list | None] = contextvars.ContextVar("planning", default=None)
@@ -83,7 +128,8 @@ def find_function(fn, namespace: dict | None, nargs: int) -> Callable:
     name = fn if isinstance(fn, str) else getattr(fn, "__name__", "your function")
     if isinstance(fn, str):
         if namespace is None:
-            raise TypeError("give the function itself, or its name with namespace=globals()")
+            raise TypeError(f"no namespace to look up {fn!r} in: give the function itself, or "
+                            f"namespace=globals()")
         if fn not in namespace:
             close = difflib.get_close_matches(fn, [k for k, v in namespace.items()
                                                    if callable(v) and not k.startswith("_")], n=2)
@@ -124,43 +170,63 @@ def decide(problem: Problem, name: str, cases: Sequence[Case], calls: Sequence[C
 
 
 def _kernel_sources() -> list[str]:
-    """The code cells run so far in this IPython kernel, in order (empty outside IPython)."""
-    try:
-        from IPython import get_ipython
-    except ImportError:  # pragma: no cover
-        return []
-    shell = get_ipython()
+    """The student's code cells run so far in this IPython kernel, in order (empty outside IPython).
+
+    The course's own cells are left out: those registered by :func:`course_cell` (every
+    check registers the cell it runs in) and the setup and harvest cells.
+    """
+    shell = _shell()
     if shell is None:
         return []
-    # The course's own cells (test cells name references such as model_frame(...); the setup
-    # cell reads sys.modules) are not the student's code. The trusted grader tells them apart
-    # by their nbgrader metadata; here they are recognised by what they call.
     return [s for s in shell.user_ns.get("In", []) if isinstance(s, str) and s.strip()
-            and not _COURSE_CELL.search(s)]
+            and s not in _COURSE_CELLS and not _INFRASTRUCTURE.search(s)]
 
 
 def _graded_names() -> set[str]:
-    """Names of the functions the notebook's test cells check (read from the kernel's history)."""
-    try:
-        from IPython import get_ipython
-    except ImportError:  # pragma: no cover
-        return set()
-    shell = get_ipython()
+    """Names of the functions the notebook's test cells check: those checked so far in this
+    kernel, and those named as a check's first argument in the course's cells run so far."""
+    shell = _shell()
     cells = shell.user_ns.get("In", []) if shell is not None else []
-    return {m.group(1) for s in cells if isinstance(s, str) for m in _CHECKED.finditer(s)}
+    return set(_CHECKED_NAMES) | {m.group(1) for s in cells if isinstance(s, str) and s in _COURSE_CELLS
+                                  for m in _CHECKED.finditer(s)}
 
 
-_CHECKED = re.compile(r"\bgrading\.check\w*\(\s*[\"'](\w+)[\"']")
+_CHECKED = re.compile(r"\bcheck\w*\(\s*[\"'](\w+)[\"']")
+
+
+def _lookup_namespace(fn: str, depth: int) -> dict | None:
+    """Where the name ``fn`` is looked up when no namespace is given: the globals of the first
+    caller outside :mod:`labkit.grading` (a test cell, or a course's wrapper defined in the
+    notebook), else the notebook's namespace (IPython's ``user_ns``) when the name is there."""
+    frame = sys._getframe(depth)
+    while frame is not None and str(frame.f_globals.get("__name__", "")).startswith("labkit.grading"):
+        frame = frame.f_back
+    caller = frame.f_globals if frame is not None else None
+    if caller is not None and fn in caller:
+        return caller
+    shell = _shell()
+    if shell is not None and fn in shell.user_ns:
+        return shell.user_ns
+    return caller if caller is not None else (shell.user_ns if shell is not None else None)
 
 
 def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, rules: Rules = READY_MADE,
           timeout: float = CALL_TIMEOUT, budget: float = CHECK_BUDGET, nargs: int = 1) -> None:
     """Check ``fn`` on ``problem`` at ``configs``: print one success line or raise :class:`CheckFailed`.
 
-    ``fn``: the function, or its name looked up in ``namespace`` (default: the calling cell's
-    globals). ``rules``: what the function must not use (:data:`~labkit.grading.rules.READY_MADE`
+    ``problem``: a :class:`~labkit.grading.problems.Problem` (any kind, e.g. a course's own
+    subclass). ``fn``: the function, or its name (a str) looked up in ``namespace``; by
+    default the globals of the caller (the test cell, or the course's wrapper that called
+    this; in a notebook, the kernel's namespace), else IPython's namespace. A graded test
+    cell names the function by string. ``nargs``: how many positional arguments it takes.
+    The cell this runs in is registered as the course's (:func:`course_cell`). ``rules``: what the function must not use (:data:`~labkit.grading.rules.READY_MADE`
     by default; ``rules.NO_RULES`` for none). ``timeout``/``budget``: seconds per call / per check.
     """
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be a labkit.grading.Problem, got {type(problem).__name__}")
+    course_cell()
+    if isinstance(fn, str):
+        _CHECKED_NAMES.add(fn)
     cases = problem.cases(configs)
     plan = planning.get()
     if plan is not None:
@@ -171,6 +237,8 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
         return
     if not (timeout > 0 and budget > 0):
         raise ValueError(f"timeout and budget must be positive, got {timeout!r}, {budget!r}")
+    if isinstance(fn, str) and namespace is None:
+        namespace = _lookup_namespace(fn, 2)
     func = find_function(fn, namespace, nargs)
     name = fn if isinstance(fn, str) else getattr(func, "__name__", "your function")
     if name == "<lambda>":
