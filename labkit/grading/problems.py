@@ -2,6 +2,9 @@
 
 One object per kind of problem; a new kind (say, inverse kinematics compared through FK in
 Lab 3) is a new subclass of :class:`Problem`, not edits to functions that switch on a string.
+It may live in the course's own notebook: :class:`Problem` documents the two methods a kind
+defines and the public helpers (cases from configurations, what a call returned, the
+failure message) it builds on; docs/authoring.md walks through an example.
 
 * :class:`PoseProblem` — ``fn(theta) -> (4, 4)`` against a reference pose function.
 * :class:`JacobianProblem` — ``fn(theta) -> (6, n)`` against a reference Jacobian.
@@ -527,22 +530,11 @@ class ArrayProblem(Problem):
         counts: dict[str, int] = {}
         for o in outcomes:
             c = o.call
-            if c.status == "raised":
-                what = ("is not written yet (raises NotImplementedError)"
-                        if c.exc_type == "NotImplementedError" and not c.exc_message
-                        else f"raised {_safe_type(c.exc_type)}")
-            elif c.status == "timeout":
-                what = "did not return within the time limit"
-            elif c.status == "crashed":
-                what = "crashed (its process died)"
-            elif c.status == "skipped":
-                what = "was not run (after a time-out)"
-            elif o.got is None:
-                r = c.returned
-                what = ("returned None" if r is not None and r.kind == "none" else
-                        f"did not return a finite {self.letter} of the right shape")
-            else:
-                what = "returned a wrong result" + self.hidden_detail(o)
+            r = c.returned
+            what = (self.hidden_words(c) or
+                    ("returned a wrong result" + self.hidden_detail(o) if o.got is not None else
+                     "returned None" if r is not None and r.kind == "none" else
+                     f"did not return a finite {self.letter} of the right shape"))
             counts[what] = counts.get(what, 0) + 1
         return "\n".join(f"    {k} of them: {what}" for what, k in counts.items())
 
