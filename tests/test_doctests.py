@@ -33,11 +33,13 @@ def test_module_has_examples(module):
 
 #: Docstrings known to be cut short whose fix travels with them to another module; each
 #: entry must still exist (else delete it here).
-KNOWN_CUT = {"labkit.robots.six_r"}
+KNOWN_CUT: set[str] = set()
 
 
 def _docstrings():
     for info in pkgutil.walk_packages(labkit.__path__, "labkit."):
+        if info.name.endswith(".__main__"):
+            continue  # a program, not a module of functions
         module = __import__(info.name, fromlist=["_"])
         for name, obj in inspect.getmembers(module, lambda o: inspect.isfunction(o) or inspect.isclass(o)):
             if getattr(obj, "__module__", None) == module.__name__ and obj.__doc__:

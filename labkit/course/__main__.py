@@ -4,4 +4,5 @@ import sys
 
 from labkit.course.commands import main
 
-sys.exit(main())
+if __name__ == "__main__":  # importing this module (a docs or doctest walk) runs nothing
+    sys.exit(main())
