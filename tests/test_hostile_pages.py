@@ -566,7 +566,10 @@ def test_sanitized_page_from_disk_runs_nothing(browser, beacon, video_html, tmp_
 def graded(course_copy, beacon, video_html, tmp_path_factory):
     """The course copy with one hostile submission (a correct solution plus the payloads),
     autograded in the sandbox and its feedback generated; returns the course root."""
-    from labkit import course
+    from labkit.course import Course, grades
+    from labkit.course.autograde import autograde
+    from labkit.course.commands import feedback
+    from labkit.course.lms import collect
     from labkit.grading import sandbox
 
     if sandbox.find() is None:
@@ -581,13 +584,16 @@ def graded(course_copy, beacon, video_html, tmp_path_factory):
     nb.cells += hostile_cells(beacon_url, video_html)
     downloads = tmp_path_factory.mktemp("downloads")
     nbformat.write(nb, downloads / "hostile.ipynb")
-    done, skipped = course.collect(downloads, ASSIGNMENT, root)
-    assert [c.student for c in done] == ["hostile"] and not skipped
-    result = course.autograde(ASSIGNMENT, root, jobs=1, progress=False, students=["hostile"])
-    assert result["hostile"]["ok"], result
-    assert result["hostile"]["score"] == result["hostile"]["max_score"] == 30, result  # grading unaffected
-    assert result["hostile"]["flags"] == []
-    course.feedback(ASSIGNMENT, root, students=["hostile"], progress=False)
+    course = Course(root)
+    got = collect(course, downloads, ASSIGNMENT, "problems")
+    assert [p.student for p in got.placed] == ["hostile"] and not got.skipped
+    run = autograde(course, ASSIGNMENT, jobs=1, progress=False, students=["hostile"])
+    report = run.reports["hostile"]
+    assert report.graded, report
+    score = grades.scores(course, ASSIGNMENT)["hostile"]
+    assert score.score == score.max_score == 30, score  # grading unaffected
+    assert report.flags == []
+    feedback(course, ASSIGNMENT, students=["hostile"], progress=False)
     return root
 
 
