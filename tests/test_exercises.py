@@ -89,14 +89,15 @@ def _self_checks(nb) -> list:
 @pytest.fixture(scope="module")
 def all_release(tmp_path_factory) -> Path:
     """The lab2 release with every optional exercise as an exercise, made now in a course copy."""
-    from labkit import course
+    from labkit.course import Course
+    from labkit.course.commands import release
 
     root = tmp_path_factory.mktemp("course")
     config = (REPO / "notebooks" / "nbgrader_config.py").read_text(encoding="utf-8")
     (root / "nbgrader_config.py").write_text(config + '\nc.OptionalExercises.release = "all"\n',
                                              encoding="utf-8")
     shutil.copytree(SOURCE, root / "source" / "lab2")
-    return course.release("lab2", root)
+    return release(Course(root), "lab2")
 
 
 @pytest.mark.slow
