@@ -39,8 +39,14 @@ def test_dependencies_are_declared():
 
 
 def test_labkit_never_imports_the_test_oracle():
-    for path in (REPO / "labkit").glob("*.py"):
-        assert "modern_robotics" not in path.read_text(), f"{path.name} imports the test oracle"
+    import ast
+
+    for path in (REPO / "labkit").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n.split(".")[0] == "modern_robotics" for n in names), (
+                f"{path.relative_to(REPO)} imports the test oracle")
 
 
 def test_import_labkit_stays_light():
