@@ -10,19 +10,22 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shutil
 import socket
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
 
 from labkit.grading import sandbox
-from labkit.grading.sandbox import NOBODY, Limits, Sandbox, SandboxError
+from labkit.grading.sandbox import NOBODY, Cgroup, Limits, Sandbox, SandboxError
 
 BWRAP = sandbox.find()
 needs_bwrap = pytest.mark.skipif(BWRAP is None, reason=sandbox.why_not() if BWRAP is None else "")
+needs_cgroup = pytest.mark.skipif(sandbox.cgroup_support()[0] is None, reason=str(sandbox.limits_warning()))
 MIB = 1024 * 1024
 AS_ROOT = os.geteuid() == 0
 REPO = Path(__file__).resolve().parents[1]
@@ -49,7 +52,7 @@ def scratch(path) -> str:
 # --------------------------------------------------------------------------- without bubblewrap
 
 def test_limits_must_be_positive_ints():
-    for field in ("memory_mb", "cpu_seconds", "file_mb", "processes", "tmp_mb"):
+    for field in ("memory_mb", "cpu_seconds", "file_mb", "processes", "tmp_mb", "sandbox_memory_mb"):
         for bad in (0, -1, 1.5, "64"):
             with pytest.raises(ValueError, match=field):
                 Limits(**{field: bad})
@@ -62,6 +65,70 @@ def test_an_empty_command_is_refused():
 
 def test_why_not_names_what_to_install():
     assert "bubblewrap" in sandbox.why_not()
+
+
+def test_cgroup_support_names_a_way_or_says_why_and_what_to_do():
+    kind, why = sandbox.cgroup_support()
+    assert kind in ("systemd", "systemd --user", "cgroup v2", "cgroup v1", None)
+    if kind is None:
+        assert why and why in sandbox.limits_warning() and "systemd-run --user" in sandbox.limits_warning()
+    else:
+        assert why == "" and sandbox.limits_warning() is None
+
+
+def test_a_systemd_scope_gets_the_whole_sandbox_limits():
+    limits = Limits(sandbox_memory_mb=300, processes=20)
+    user = Cgroup("systemd --user", limits, "labkit-sandbox-test").prefix()
+    assert user[1:5] == ["--user", "--scope", "--quiet", "--collect"] and user[-1] == "--"
+    assert {"--unit=labkit-sandbox-test", "MemoryMax=300M", "MemorySwapMax=0", "TasksMax=20"} <= set(user)
+    assert "--user" not in Cgroup("systemd", limits, "labkit-sandbox-test").prefix()
+
+
+def test_a_command_joins_its_cgroup_before_it_starts(tmp_path):
+    # The join prefix writes the command's own pid into each cgroup.procs, then runs it (same pid).
+    dirs = [tmp_path / "memory", tmp_path / "pids"]
+    for d in dirs:
+        d.mkdir()
+    group = Cgroup("cgroup v1", Limits(), "labkit-sandbox-test", tuple(map(str, dirs)))
+    done = subprocess.run(group.prefix() + ["sh", "-c", "echo $$"], capture_output=True, text=True, timeout=20)
+    assert done.returncode == 0, done.stderr
+    assert [(d / "cgroup.procs").read_text().strip() for d in dirs] == [done.stdout.strip()] * 2
+    # A cgroup that cannot be joined stops the command before it runs.
+    bad = Cgroup("cgroup v1", Limits(), "labkit-sandbox-test", (str(tmp_path / "missing"),))
+    done = subprocess.run(bad.prefix() + ["sh", "-c", "echo ran"], capture_output=True, text=True, timeout=20)
+    assert done.returncode == 125 and "ran" not in done.stdout
+
+
+def test_with_a_cgroup_the_sandbox_user_gets_no_shared_process_limit():
+    # RLIMIT_NPROC counts all of nobody's processes, i.e. every submission graded at once:
+    # with a cgroup (a limit per submission) it is left out.
+    group = Cgroup("cgroup v1", Limits(processes=64), "labkit-sandbox-test", ("/nonexistent",))
+    wrapped = Sandbox("bwrap", limits=Limits(processes=64)).wrap(["true"], cgroup=group)
+    assert wrapped[:len(group.prefix())] == group.prefix()
+    assert not any(a.startswith("--nproc") for a in wrapped)
+    plain = Sandbox("bwrap", limits=Limits(processes=64)).wrap(["true"])
+    assert ("--nproc=64" in plain) == AS_ROOT
+
+
+def test_a_scratch_folder_needs_a_positive_size():
+    for bad in (0, -1, 1.5, "8"):
+        with pytest.raises(ValueError, match="size_mb"):
+            sandbox.make_scratch(bad)
+
+
+def test_a_scratch_folder_is_private_and_removed(tmp_path):
+    scratch = sandbox.make_scratch(4)
+    try:
+        assert oct(os.stat(scratch.path).st_mode & 0o777) == "0o700"
+        if AS_ROOT and shutil.which("mount"):
+            assert scratch.kind in ("tmpfs", "memory", "disk")
+        if scratch.kind == "memory":
+            assert sandbox.cgroup_support()[0] is not None  # only where a memory limit bounds it
+        (Path(scratch.path) / "x").write_text("x")
+    finally:
+        scratch.close()
+    assert not os.path.exists(scratch.path)
+    assert sandbox.make_scratch(4, in_memory=False).kind in ("tmpfs", "disk")
 
 
 # --------------------------------------------------------------------------- what it can see
@@ -241,3 +308,21 @@ def test_the_environment_is_cleared(monkeypatch):
     assert "LABKIT_GRADING_SECRET" not in seen and "SOME_TOKEN" not in seen
     assert not any("s3cr3t" in v or "the course secret" in v for v in seen.values())
     assert seen["GIVEN"] == "yes" and seen["HOME"] == sb.home
+
+
+@needs_cgroup
+def test_closing_a_cgroup_ends_what_is_left_in_it_and_removes_it():
+    group = Cgroup.create(Limits(sandbox_memory_mb=128, processes=8))
+    # A background process outlives the shell that started it (no sandbox's PID namespace here).
+    done = subprocess.run(group.prefix() + ["sh", "-c", "sleep 60 > /dev/null 2>&1 & echo $!"],
+                          capture_output=True, text=True, timeout=20)
+    left = int(done.stdout.strip())
+    assert left in group.pids()
+    group.close()
+    for _ in range(100):
+        if not os.path.exists(f"/proc/{left}") or Path(f"/proc/{left}/stat").read_text().split()[2] == "Z":
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError("the process left in the cgroup was not ended")
+    assert not any(os.path.exists(d) for d in group.dirs)

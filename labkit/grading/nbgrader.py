@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 from jupyter_client.manager import AsyncKernelManager
-from nbclient.exceptions import DeadKernelError
+from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat.v4 import new_code_cell, new_output
 from nbgrader.preprocessors import Execute
 from traitlets import Bool, Integer, Unicode
@@ -190,7 +190,7 @@ class LimitedExecute(Execute):
             raise RuntimeError("LimitedExecute.preprocess needs use_sandbox(...) first")
         self._output_budget, self._output_cut = self.max_output_kb * 1024, False
         self._deadline = self._t0 = self._timer = None
-        self._budget_killed, self._skipped, self._started = False, [], set()
+        self._killed, self._skipped, self._started = None, [], set()
         self._cgroup = self._warning = None
         self._cgroup_stats: dict = {}
         if grading["sandbox"] is not None:
@@ -233,7 +233,13 @@ class LimitedExecute(Execute):
             cell.execution_count = None
             return cell, self.resources
         self._started.add(index)
-        return super().preprocess_cell(cell, resources, index)
+        try:
+            return super().preprocess_cell(cell, resources, index)
+        except CellTimeoutError:
+            # nbclient gives up on a cell that goes on after being interrupted at its timeout:
+            # the kernel is stuck in it, so no later cell could run. End it: what ran counts.
+            self._kill_kernel("stuck")
+            raise DeadKernelError(f"cell {index} did not stop when interrupted at its time limit") from None
 
     def _start_clock(self, now: float) -> None:
         self._t0 = now
@@ -255,11 +261,14 @@ class LimitedExecute(Execute):
             timeout = left if timeout is None else min(timeout, left)
         return timeout
 
-    def _kill_kernel(self) -> None:
-        """End a kernel still busy ``kill_grace`` s after the notebook's time (from the timer thread)."""
-        self._budget_killed = True
-        self.log.warning("the notebook's time limit of %d s is over and its kernel still runs: ending it",
-                         self.notebook_timeout)
+    def _kill_kernel(self, why: str = "time") -> None:
+        """End the kernel: still busy ``kill_grace`` s after the notebook's time (``why="time"``,
+        from the timer thread) or stuck in a cell that ignores the interrupt (``"stuck"``)."""
+        if self._killed:
+            return
+        self._killed = why
+        self.log.warning("%s: ending the kernel", "the notebook's time limit is over and its kernel still runs"
+                         if why == "time" else "a cell did not stop when interrupted at its time limit")
         if self._cgroup is not None:
             self._cgroup.kill()
         process = getattr(getattr(self.km, "provisioner", None), "process", None)
@@ -366,12 +375,16 @@ class LimitedExecute(Execute):
         if out.get("process_limit_hits"):
             hit.append("processes")
             notes.append(f"the submission tried to start more than {self.processes} processes")
-        if self._skipped or self._budget_killed:
+        not_run = out["cells_not_run"]
+        later = (f"{not_run['count']} cell(s) not run"
+                 + (f" ({', '.join(not_run['grade_ids'])})" if not_run["grade_ids"] else ""))
+        if self._skipped or self._killed == "time":
             hit.append("time")
-            notes.append(f"the notebook's time limit of {self.notebook_timeout} s was used up: "
-                         f"{out['cells_not_run']['count']} cell(s) not run"
-                         + (f" ({', '.join(out['cells_not_run']['grade_ids'])})" if out["cells_not_run"]["grade_ids"]
-                            else ""))
+            notes.append(f"the notebook's time limit of {self.notebook_timeout} s was used up: {later}")
+        elif self._killed == "stuck":
+            hit.append("time")
+            notes.append(f"a cell went on after being interrupted at its time limit of {self.timeout} s, so its "
+                         f"kernel was ended: {later}")
         if self._output_cut:
             hit.append("output")
             notes.append(f"outputs past {self.max_output_kb} KiB were dropped")

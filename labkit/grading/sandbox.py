@@ -119,12 +119,12 @@ class Sandbox:
         """``cmd`` as a bubblewrap command line (run it with any working directory).
 
         With ``cgroup``, the whole sandbox runs in that cgroup (its limits hold for all the
-        sandbox's processes together); without, only the per-process limits hold.
+        sandbox's processes together); without, only the per-process limits hold, and, as
+        root, RLIMIT_NPROC of ``nobody`` bounds the processes (of all sandboxes at once: with
+        a cgroup it is not set, so that one submission's processes never count against another's).
         """
         if not cmd:
             raise ValueError("cmd must name a program")
-        if cgroup is not None:
-            return cgroup.prefix() + self.wrap(cmd, cwd)
         as_root = os.geteuid() == 0
         args = [self.bwrap, "--die-with-parent", "--new-session", "--unshare-pid", "--unshare-ipc",
                 "--unshare-net", "--unshare-uts", "--unshare-cgroup-try", "--cap-drop", "ALL"]
@@ -183,8 +183,10 @@ class Sandbox:
             # root), then set the limits, then run the command.
             args += ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups",
                      "--inh-caps=-all", "--bounding-set=-all", "--"]
-            limit_args.append(f"--nproc={lim.processes}")
-        return args + ["prlimit", *limit_args, "--", *cmd]
+            if cgroup is None:
+                limit_args.append(f"--nproc={lim.processes}")
+        args += ["prlimit", *limit_args, "--", *cmd]
+        return args if cgroup is None else cgroup.prefix() + args
 
     def _visible(self, path: str) -> bool:
         """Whether ``path`` exists; refuses a bind that would show a ``hidden`` path."""
