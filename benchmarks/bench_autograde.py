@@ -15,8 +15,13 @@ costs the 30 s cell timeout plus one 5 s check limit, whatever the machine, so i
 measures the timeout settings rather than throughput.
 
 Each run grades the submissions twice, side by side: in the bubblewrap sandbox (the
-default) and with ``--no-sandbox``'s unprotected kernel, so the sandbox's overhead per
-submission is measured on the same machine in the same run (``--no-compare``: sandbox only).
+default, with the per-submission limits of ``labkit.grading.nbgrader.LimitedExecute``: a
+cgroup where one can be had, the size-limited scratch folder, the notebook time limit) and
+with ``--no-sandbox``'s unprotected kernel, so the sandbox's overhead per submission is
+measured on the same machine in the same run (``--no-compare``: sandbox only). From the
+grading reports it also prints what the notebooks used against their limits: the longest
+time a notebook's cells took (against ``notebook_timeout``) and the largest memory peak of a
+whole sandbox (against ``sandbox_memory_mb``, where a cgroup measured it).
 
 This is a measurement script: it prints the figures and checks the scores it got
 against the fixtures' expectations, but is not part of the test suite.
@@ -82,14 +87,17 @@ def main() -> int:
         jobs = args.jobs or os.cpu_count() or 1
         from labkit.grading.nbgrader import SANDBOX_ENV
 
-        walls, wrong = {}, []
+        walls, wrong, used = {}, [], []
         for mode in ("bubblewrap",) + (() if args.no_compare else ("none",)):
             os.environ[SANDBOX_ENV] = mode
             t0 = time.perf_counter()
             result = course.autograde(ASSIGNMENT, root, jobs=jobs, progress=True)
             walls[mode] = time.perf_counter() - t0
             for sid, row in result.items():
-                want = variants.VARIANTS[sid.rsplit("_", 1)[0]]["scores"]
+                name = sid if sid in variants.VARIANTS else sid.rsplit("_", 1)[0]
+                want = variants.VARIANTS[name]["scores"]
+                if mode == "bubblewrap":
+                    used += [(name, r.get("limits") or {}) for r in course.grading_reports(ASSIGNMENT, root, sid)]
                 got = {p: v[0] for p, v in row["problems"].items()}
                 if got != want or not row.get("ok"):
                     wrong.append(f"[{mode}] {sid}: got {got}, expected {want}")
@@ -105,6 +113,19 @@ def main() -> int:
             extra = (walls["bubblewrap"] - walls["none"]) * jobs / len(ids)
             print(f"sandbox overhead: {extra:+.2f} s per submission (worker time), "
                   f"{walls['bubblewrap'] / walls['none']:.2f}x the unprotected wall time")
+        if used:
+            lim = used[0][1]
+            slowest = max(used, key=lambda u: u[1].get("seconds", 0))
+            print(f"limits: whole sandbox {lim.get('whole_sandbox') or 'per process only'}, "
+                  f"scratch {lim.get('scratch')}, settings {lim.get('settings')}")
+            print(f"longest notebook: {slowest[1].get('seconds', 0):.1f} s ({slowest[0]}; "
+                  f"limit {lim.get('settings', {}).get('notebook_timeout_s')} s)")
+            peaks = [(u[1]["memory_peak_mb"], u[0]) for u in used if "memory_peak_mb" in u[1]]
+            if peaks:
+                print(f"largest sandbox memory peak: {max(peaks)[0]:.0f} MiB ({max(peaks)[1]}; "
+                      f"limit {lim.get('settings', {}).get('sandbox_memory_mb')} MiB)")
+            hits = sorted({f"{u[0]}: {', '.join(u[1]['hit'])}" for u in used if u[1].get("hit")})
+            print("limits hit: " + ("; ".join(hits) if hits else "none"))
         print(f"variants: {', '.join(names)}")
         print("scores: all as expected" if not wrong else "UNEXPECTED SCORES:\n  " + "\n  ".join(wrong))
         return 1 if wrong else 0

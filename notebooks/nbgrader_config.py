@@ -26,6 +26,22 @@ c.CourseDirectory.course_id = "lab2-kinematics"
 # interrupted after 30 s and the run goes on with the next cell.
 c.Execute.timeout = 30
 c.Execute.interrupt_on_timeout = True
+# Time for all the cells of one notebook together, in seconds: the cells after it are not
+# run (each says so) and the grading report names them. A whole legitimate Problems notebook
+# takes ~3-5 s on a quiet 2-core machine and under 20 s under heavy load; 120 s stops a
+# submission that spends its cells' 30 s one after the other (four endless cells would
+# otherwise cost two minutes and more per student).
+c.TrustedExecute.notebook_timeout = 120
+# The other limits of a submission's sandbox (labkit.grading.nbgrader.LimitedExecute), with
+# their defaults. Memory and processes hold for the whole sandbox where a cgroup can be had
+# (as root, or systemd-run --user on a cgroup v2 Linux); see labkit.grading.sandbox.
+# c.TrustedExecute.sandbox_memory_mb = 2048   # all the sandbox's processes and in-memory files
+# c.TrustedExecute.processes = 256            # processes and threads of the sandbox
+# c.TrustedExecute.memory_mb = 4096           # address space of each process
+# c.TrustedExecute.tmp_mb = 256               # each of its in-memory /tmp, home and /dev/shm
+# c.TrustedExecute.scratch_mb = 64            # the folder it shares with the grader
+# c.TrustedExecute.max_output_kb = 1024       # all outputs of a notebook, tracebacks included
+# c.TrustedExecute.require_sandbox_limits = False  # True: refuse where no cgroup can be made
 # (nbgrader always keeps executing after a failing cell, so one broken problem costs only
 # its own points.)
 
