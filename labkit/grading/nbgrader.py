@@ -162,7 +162,7 @@ class LimitedExecute(Execute):
 
     def _make_scratch(self) -> str:
         """A new scratch folder for one notebook (see :func:`~labkit.grading.sandbox.make_scratch`)."""
-        self._scratch = _sandbox.make_scratch(self.scratch_mb, in_memory=self._whole_limits() is not None)
+        self._scratch = _sandbox.make_scratch(self.scratch_mb, in_memory=_sandbox.cgroup_support()[0] is not None)
         return self._scratch.path
 
     def _remove_scratch(self) -> None:

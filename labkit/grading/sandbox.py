@@ -531,9 +531,9 @@ def cgroup_support() -> tuple:
 
     Tried in order: ``systemd-run --scope`` (``--user`` unless root) where systemd runs;
     a cgroup v2 folder of this process that can delegate memory and pids; the cgroup v1
-    memory and pids hierarchies (root). Each is checked by running a process in a cgroup
-    made that way and reading back its limits (systemd accepts limits for a controller it
-    does not delegate and silently ignores them).
+    memory and pids hierarchies (root). Each is checked by making a cgroup that way and
+    reading its limits back: for systemd from a process started in the scope (systemd
+    accepts limits for a controller it does not delegate, and silently ignores them).
     """
     if not sys.platform.startswith("linux"):
         return None, f"cgroups exist only on Linux (this is {sys.platform})"
@@ -546,6 +546,10 @@ def cgroup_support() -> tuple:
         group = None
         try:
             group = Cgroup._make(kind, probe)
+            if not kind.startswith("systemd"):  # made here: read back what was written
+                names = ("memory.max", "pids.max") if kind == "cgroup v2" else ("memory.limit_in_bytes", "pids.max")
+                got = dict(zip(want, (_read_int(os.path.join(d, n)) for d, n in zip(group.dirs * 2, names))))
+                return "" if got == want else f"{kind}: the limits did not take effect (asked {want}, read {got})"
             done = subprocess.run(group.prefix() + [sys.executable, "-I", "-c", _probe_code()],
                                   capture_output=True, text=True, timeout=30)
         except (OSError, subprocess.SubprocessError) as exc:
@@ -606,7 +610,8 @@ def limits_warning() -> str | None:
             "check that `systemd-run --user --scope -p MemoryMax=64M true` works and that "
             "/sys/fs/cgroup/user.slice/user-$UID.slice/user@$UID.service/cgroup.controllers lists "
             "memory and pids (else: `sudo systemctl edit user@.service`, add "
-            "[Service] Delegate=memory pids, and log in again).")
+            "[Service] Delegate=memory pids, and log in again). Until then the folder a sandbox shares "
+            "with the grader is on disk, where only each file's size is limited.")
 
 
 # --------------------------------------------------------------------------- shared scratch folder
