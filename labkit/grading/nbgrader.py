@@ -190,7 +190,7 @@ class LimitedExecute(Execute):
             raise RuntimeError("LimitedExecute.preprocess needs use_sandbox(...) first")
         self._output_budget, self._output_cut = self.max_output_kb * 1024, False
         self._deadline = self._t0 = self._timer = None
-        self._killed, self._skipped, self._started = None, [], set()
+        self._killed, self._skipped, self._started, self._running_exempt = None, [], set(), False
         self._cgroup = self._warning = None
         self._cgroup_stats: dict = {}
         if grading["sandbox"] is not None:
@@ -219,10 +219,21 @@ class LimitedExecute(Execute):
 
     # ---------------------------------------------------------------- time
 
+    def _exempt(self, cell) -> bool:
+        """Whether ``cell`` is the grader's own (a harvest cell): it runs even after the notebook's
+        time, with the per-cell timeout, so that what the submission defined in time is graded."""
+        return bool(cell.get("metadata", {}).get("labkit_harvest")) or cell is getattr(self, "_harvest_cell", None)
+
     def preprocess_cell(self, cell, resources, index):
         """Run the cell unless the notebook's time is used up (then it gets a note instead)."""
         if cell.get("cell_type") != "code" or not cell.get("source", "").strip():
             return super().preprocess_cell(cell, resources, index)
+        if self._exempt(cell):
+            self._running_exempt = True
+            try:
+                return super().preprocess_cell(cell, resources, index)
+            finally:
+                self._running_exempt = False
         now = time.monotonic()
         if self._deadline is None:
             self._start_clock(now)
@@ -249,17 +260,23 @@ class LimitedExecute(Execute):
             self._deadline = False
             return
         self._deadline = now + self.notebook_timeout
-        self._timer = threading.Timer(self.notebook_timeout + self.kill_grace, self._kill_kernel)
+        self._timer = threading.Timer(self.notebook_timeout + self.kill_grace, self._time_over)
         self._timer.daemon = True
         self._timer.start()
 
     def _get_timeout(self, cell):
         """The cell's timeout: nbgrader's per-cell one, shortened to what the notebook has left."""
         timeout = super()._get_timeout(cell)
-        if self._deadline:
+        if self._deadline and not (cell is not None and self._exempt(cell)):
             left = max(1, math.ceil(self._deadline - time.monotonic()))
             timeout = left if timeout is None else min(timeout, left)
         return timeout
+
+    def _time_over(self) -> None:
+        """``kill_grace`` s after the notebook's time (timer thread): end a kernel still busy with
+        a cell of the submission (one that ignored the interrupt at its timeout)."""
+        if not self._running_exempt:
+            self._kill_kernel("time")
 
     def _kill_kernel(self, why: str = "time") -> None:
         """End the kernel: still busy ``kill_grace`` s after the notebook's time (``why="time"``,
@@ -279,12 +296,11 @@ class LimitedExecute(Execute):
                 pass
 
     def _cells_not_run(self, nb) -> dict:
-        """The code cells that did not run: how many, and the grade ids among them."""
-        cells = [(i, c) for i, c in enumerate(nb.cells) if c.get("cell_type") == "code"
-                 and c.get("source", "").strip() and i not in self._started]
-        gids = [c.metadata.get("nbgrader", {}).get("grade_id") for _, c in cells if not c.metadata.get("labkit_harvest")]
-        return {"count": sum(1 for _, c in cells if not c.metadata.get("labkit_harvest")),
-                "grade_ids": [g for g in gids if g]}
+        """The submission's code cells that did not run: how many, and the grade ids among them."""
+        cells = [c for i, c in enumerate(nb.cells) if c.get("cell_type") == "code" and c.get("source", "").strip()
+                 and i not in self._started and not self._exempt(c)]
+        gids = [c.get("metadata", {}).get("nbgrader", {}).get("grade_id") for c in cells]
+        return {"count": len(cells), "grade_ids": [g for g in gids if g]}
 
     # ---------------------------------------------------------------- output
 
