@@ -124,6 +124,10 @@ def main() -> int:
             if peaks:
                 print(f"largest sandbox memory peak: {max(peaks)[0]:.0f} MiB ({max(peaks)[1]}; "
                       f"limit {lim.get('settings', {}).get('sandbox_memory_mb')} MiB)")
+            most = [(u[1]["processes_peak"], u[0]) for u in used if "processes_peak" in u[1]]
+            if most:
+                print(f"most processes and threads at once: {max(most)[0]} ({max(most)[1]}; "
+                      f"limit {lim.get('settings', {}).get('processes')})")
             hits = sorted({f"{u[0]}: {', '.join(u[1]['hit'])}" for u in used if u[1].get("hit")})
             print("limits hit: " + ("; ".join(hits) if hits else "none"))
         print(f"variants: {', '.join(names)}")

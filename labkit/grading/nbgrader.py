@@ -160,8 +160,14 @@ class LimitedExecute(Execute):
         return _sandbox.Limits(memory_mb=self.memory_mb, cpu_seconds=self.cpu_seconds, processes=self.processes,
                                file_mb=self.file_mb, tmp_mb=self.tmp_mb, sandbox_memory_mb=self.sandbox_memory_mb)
 
-    def _make_scratch(self) -> str:
-        """A new scratch folder for one notebook (see :func:`~labkit.grading.sandbox.make_scratch`)."""
+    def _make_scratch(self, sandboxed: bool = True) -> str:
+        """A new scratch folder for one notebook (see :func:`~labkit.grading.sandbox.make_scratch`).
+
+        With ``sandboxed`` and ``require_sandbox_limits``, refuses (RuntimeError, saying what to
+        set up) where no cgroup can be made, before anything runs.
+        """
+        if sandboxed:
+            self._whole_limits()
         self._scratch = _sandbox.make_scratch(self.scratch_mb, in_memory=_sandbox.cgroup_support()[0] is not None)
         return self._scratch.path
 
@@ -428,7 +434,7 @@ class TrustedExecute(LimitedExecute):
         if mode == "bubblewrap" and bwrap is None:
             raise RuntimeError(_sandbox.why_not())
         plan = plan_file(source, course_secret(root))
-        scratch = self._make_scratch()
+        scratch = self._make_scratch(sandboxed=bwrap is not None)
         try:
             out_dir, runtime = os.path.join(scratch, "out"), os.path.join(scratch, "runtime")
             for d in (out_dir, runtime):

@@ -439,7 +439,8 @@ class Cgroup:
 
     def stats(self) -> dict:
         """What the sandbox used so far: ``memory_peak_mb``, ``oom_kills`` (processes the
-        memory limit ended), ``process_limit_hits`` (forks refused); keys it cannot read are left out."""
+        memory limit ended), ``process_limit_hits`` (forks refused), ``processes_peak`` (most
+        processes and threads at once); keys the kernel does not provide are left out."""
         out = {}
         for d in self._dirs():
             peak = _read_int(d + "/memory.peak") or _read_int(d + "/memory.max_usage_in_bytes")
@@ -452,6 +453,9 @@ class Cgroup:
             hits = _read_int(d + "/pids.events", "max")
             if hits is not None:
                 out["process_limit_hits"] = hits
+            most = _read_int(d + "/pids.peak")
+            if most is not None:
+                out["processes_peak"] = most
         return out
 
     def pids(self) -> list[int]:
