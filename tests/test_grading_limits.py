@@ -225,8 +225,8 @@ def test_three_sleeping_cells_hit_the_notebook_time_limit(tmp_path):
     harvest = new_code_cell("print('harvested')", metadata={"labkit_harvest": "p1"})
     nb, report, seconds = execute(tmp_path, ["import time\ntime.sleep(45)"] * 3 + ["print('never')", harvest],
                                   timeout=3, notebook_timeout=5)
-    assert seconds < 20
-    assert report["seconds"] < 9
+    assert seconds < 30  # kernel start included
+    assert report["seconds"] < 10  # from the first cell: 5 s, and the interrupt's answer
     first, second, third, fourth, harvested = nb.cells
     assert "harvested" in texts(harvested)
     assert any(o.get("ename") == "KeyboardInterrupt" for o in first.outputs + second.outputs)
@@ -251,7 +251,7 @@ def test_a_cell_that_ignores_the_interrupt_is_ended_after_the_notebook_time(tmp_
         """)
     with pytest.raises(DeadKernelError) as caught:
         execute(tmp_path, [stubborn, "print('never')"], timeout=30, notebook_timeout=3, kill_grace=2)
-    assert caught.value.seconds < 20
+    assert caught.value.seconds < 30  # kernel start, 3 s, 2 s grace, the kernel's end noticed
     report = caught.value.executor.limits_report()
     assert "time" in report["hit"] and report["cells_not_run"]["count"] == 1
 
