@@ -139,7 +139,7 @@ class LimitedExecute(Execute):
                                 "in-memory files together (MiB; needs a cgroup).").tag(config=True)
     cpu_seconds = Integer(300, help="CPU-time limit of each grading kernel process (s).").tag(config=True)
     processes = Integer(256, help="Processes and threads of a notebook's whole sandbox (needs a cgroup; "
-                        "as root also the sandbox user's RLIMIT_NPROC).").tag(config=True)
+                        "without one, as root, the sandbox user's RLIMIT_NPROC).").tag(config=True)
     file_mb = Integer(64, help="Largest file the submission may write (MiB).").tag(config=True)
     tmp_mb = Integer(256, help="Size of each of the sandbox's in-memory /tmp, home and /dev/shm (MiB).").tag(config=True)
     scratch_mb = Integer(64, help="Size of the folder shared by the grader and the sandbox (MiB; a tmpfs "

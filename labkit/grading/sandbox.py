@@ -11,7 +11,7 @@ into one that runs under `bubblewrap <https://github.com/containers/bubblewrap>`
 * a cleared environment (only the variables the caller passes),
 * size-limited in-memory folders (``/tmp``, the home folder, ``/dev/shm``),
 * per-process limits set with ``prlimit`` (util-linux): address space, CPU seconds,
-  file size, and, where the OS enforces it, the number of processes,
+  file size, and, as root without a cgroup, the number of processes,
 * when the caller is root: the command runs as the unprivileged user ``nobody``
   (``setpriv``), so it cannot write even a file that happens to be mounted.
 
@@ -75,8 +75,8 @@ class Limits:
     Whole sandbox, all its processes together (a :class:`Cgroup`, where one can be had):
     ``sandbox_memory_mb``: resident memory plus the sandbox's in-memory files (MiB; beyond
     it the kernel's OOM killer ends a process of the sandbox, never one outside it);
-    ``processes``: number of processes and threads (also RLIMIT_NPROC of the ``nobody``
-    user when the caller is root).
+    ``processes``: number of processes and threads. Without a cgroup, as root, it is
+    RLIMIT_NPROC of the ``nobody`` user instead (which all sandboxes running at once share).
 
     In-memory folders: ``tmp_mb``: size of each of ``/tmp``, the home folder and
     ``/dev/shm`` (MiB; writing more fails with "No space left on device").
