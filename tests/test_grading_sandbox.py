@@ -128,7 +128,12 @@ def test_a_scratch_folder_is_private_and_removed(tmp_path):
     finally:
         scratch.close()
     assert not os.path.exists(scratch.path)
-    assert sandbox.make_scratch(4, in_memory=False).kind in ("tmpfs", "disk")
+    on_disk = sandbox.make_scratch(4, in_memory=False)
+    try:
+        assert on_disk.kind in ("tmpfs", "disk")
+    finally:
+        on_disk.close()
+    assert not os.path.exists(on_disk.path)
 
 
 # --------------------------------------------------------------------------- what it can see
