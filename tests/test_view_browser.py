@@ -265,11 +265,9 @@ def static_page():
     out = SHOTS / "site"
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
-    os.environ.pop("LABKIT_MODE", None)
-    try:
+    with pytest.MonkeyPatch.context() as mp:  # the site's own mode (ci), and the suite's after it
+        mp.delenv("LABKIT_MODE", raising=False)
         nb, seconds, error = execute.execute(DEMO, timeout=300)
-    finally:
-        os.environ.pop("LABKIT_MODE", None)
     assert error is None, f"the demo notebook failed headless: {error}"
     kinds = [k for c in nb.cells if c.cell_type == "code" for o in c.outputs for k in o.get("data", {})]
     assert "application/vnd.jupyter.widget-view+json" not in kinds, "a headless run must not create widgets"
