@@ -316,6 +316,7 @@ def check_pose(fn, configs, *, reference, tol: float | None = None, namespace: d
     ``tol``: per entry (translation in m; default :data:`~labkit.grading.POSE_TOL`).
     Prints one line when right; otherwise raises :class:`CheckFailed` with the feedback.
     """
+    course_cell()  # first: a reference that cannot be built still leaves a course cell
     if isinstance(reference, ModelFrame):
         problem = _frame_problem(reference, tol)
     else:
@@ -329,6 +330,7 @@ def check_jacobian(fn, configs, *, reference, tol: float | None = None, namespac
                    budget: float = CHECK_BUDGET) -> None:
     """Check a space-Jacobian function ``fn(theta) -> (6, n)``; arguments as :func:`check_pose`
     (``reference``: a reference's name, a Chain or a function ``theta -> (6, n)``)."""
+    course_cell()
     problem = _named(JacobianProblem, reference, tol)
     check(problem, fn, configs, namespace=_caller_globals(namespace, fn), rules=rules,
           timeout=timeout, budget=budget)
@@ -337,5 +339,6 @@ def check_jacobian(fn, configs, *, reference, tol: float | None = None, namespac
 def check_screws(fn, *, reference, namespace: dict | None = None, rules: Rules = READY_MADE,
                  timeout: float = CALL_TIMEOUT) -> None:
     """Check ``fn() -> (M, S_list)`` against ``reference`` (a reference's name or a Chain) joint by joint."""
+    course_cell()
     check(_named(ScrewsProblem, reference, None), fn, None, namespace=_caller_globals(namespace, fn),
           rules=rules, timeout=timeout, budget=timeout, nargs=0)
