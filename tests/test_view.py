@@ -360,3 +360,19 @@ def test_sliders_sit_on_their_step_grid_and_a_snap_does_not_move_the_joint():
     s.value = 60.0                         # a real move
     assert v.theta[0] == pytest.approx(np.radians(60.0))
     v.close()
+
+
+def test_a_model_named_is_loaded_when_drawn_and_never_while_grading(monkeypatch):
+    from labkit import models, view
+
+    def no_loading(name):
+        raise AssertionError(f"{name} was loaded while grading")
+
+    monkeypatch.setenv("LABKIT_MODE", "grading")
+    with monkeypatch.context() as mp:
+        mp.setattr(models, "load_menagerie", no_loading)
+        shown = view.show("universal_robots_ur5e", sites=False)
+    assert shown._repr_mimebundle_() == {"text/plain": "3D view of universal_robots_ur5e (not drawn while grading)"}
+    monkeypatch.setenv("LABKIT_MODE", "ci")
+    drawn = view.show("universal_robots_ur5e", sites=False)
+    assert drawn.model.njnt == 6 and "text/html" in drawn._repr_mimebundle_()

@@ -222,9 +222,10 @@ class View:
         self._sliders_wanted = sliders
         mujoco.mj_kinematics(model, data)
         self._own_camera = camera is None
-        if camera is None:
-            camera = self._framing()
-        self.scene = extract(model, data, sites=sites, trace=trace, max_faces=max_faces, camera=camera)
+        # The scene (meshes simplified, seconds for a big model) is made when first needed:
+        # never while grading, where a view is one line of text.
+        self._scene_args = dict(sites=sites, trace=trace, max_faces=max_faces, camera=camera)
+        self._scene = None
         self._framed_qpos = data.qpos.copy()
         self._axes = axes
         self._ntwist = None
@@ -236,6 +237,17 @@ class View:
         self._updating = False
         if not self.static:
             self._make_widget()
+
+    @property
+    def scene(self):
+        """What the browser draws (:func:`extract`): geoms, meshes, joints, sites, the camera."""
+        if self._scene is None:
+            args = dict(self._scene_args)
+            if args["camera"] is None:
+                args["camera"] = self._framing()
+                self._framed_qpos = self.data.qpos.copy()
+            self._scene = extract(self.model, self.data, **args)
+        return self._scene
 
     def _framing(self):
         """labkit.render's camera for the robot at ``data``, with room to move."""
@@ -480,9 +492,9 @@ class View:
                 f"{self.scene.faces} mesh triangles, joints {', '.join(self.joint_names)}; {where})")
 
     def _repr_mimebundle_(self, include=None, exclude=None):
-        text = repr(self)
         if mode.run_mode() == "grading":
             return {"text/plain": f"{self._title()} (not drawn while grading)"}
+        text = repr(self)
         self._reframe()
         if self.static:
             global _LIB_SENT
@@ -510,6 +522,8 @@ class View:
 def show(model, data=None, **options) -> View:
     """A :class:`View` of ``model`` at ``data`` (default: a fresh ``MjData`` at ``qpos0``).
 
+    ``model``: an ``MjModel``, or the name of a MuJoCo Menagerie model (loaded with
+    :func:`labkit.models.load_menagerie`; while grading not loaded at all, only named).
     Shown when it ends a notebook cell. Options (all keyword):
 
     ``joints``: names of the hinge/slide joints that get sliders and make up
@@ -523,7 +537,26 @@ def show(model, data=None, **options) -> View:
     widget, None (default) to decide from :func:`labkit.mode.interactive`. ``samples``:
     poses per joint sweep in the static page. ``camera``: an ``mujoco.MjvCamera``.
     """
+    if isinstance(model, str):
+        if mode.run_mode() == "grading":
+            return _NotDrawn(f"3D view of {model}")  # the autograder needs no model to show nothing
+        from labkit import models  # noqa: PLC0415 - only for a model given by name
+
+        model = models.load_menagerie(model)
     return View(model, data, **options)
+
+
+class _NotDrawn:
+    """What :func:`show` gives while grading for a model named, not loaded: one line of text."""
+
+    def __init__(self, title: str):
+        self.title = title
+
+    def __repr__(self) -> str:
+        return f"{self.title} (not drawn while grading)"
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        return {"text/plain": repr(self)}
 
 
 class Row:
