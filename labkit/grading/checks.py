@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from labkit import mode
 from labkit.grading import feedback as fb
 from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProblem, Problem, ScrewsProblem,
                                      Verdict)
@@ -239,6 +240,12 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
         raise ValueError(f"timeout and budget must be positive, got {timeout!r}, {budget!r}")
     if isinstance(fn, str) and namespace is None:
         namespace = _lookup_namespace(fn, 2)
+    if cases and all(c.hidden for c in cases) and mode.run_mode() is mode.Mode.GRADING:
+        # In a graded kernel the hidden configurations are fresh random draws, not the
+        # grader's: a verdict here would mean nothing (the grader calls the function itself
+        # at the end, with its own), so the check does not run the function at all.
+        print(f"{fn if isinstance(fn, str) else 'the function'}: hidden configurations, judged by the grader.")
+        return
     func = find_function(fn, namespace, nargs)
     name = fn if isinstance(fn, str) else getattr(func, "__name__", "your function")
     if name == "<lambda>":
