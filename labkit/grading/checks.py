@@ -14,7 +14,6 @@ per check, so an endless loop costs that check only.
 
 from __future__ import annotations
 
-import contextvars
 import difflib
 import inspect
 import re
@@ -22,7 +21,6 @@ import sys
 import warnings
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -32,6 +30,7 @@ from labkit.grading import feedback as fb
 from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProblem, Problem, ScrewsProblem,
                                      Verdict)
 from labkit.grading.rules import READY_MADE, Rules, violations
+from labkit.grading.plans import Planned, planning
 from labkit.grading.runner import Call, run_calls
 
 __all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "decide",
@@ -53,19 +52,6 @@ class CheckFailed(AssertionError):
 
     def _render_traceback_(self) -> list[str]:
         return ["\x1b[0;31mAssertionError\x1b[0m: " + str(self)]
-
-
-@dataclass
-class Planned:
-    """A check as the trusted grader plans it: which function, which problem, which cases."""
-
-    function: str
-    problem: Problem
-    cases: list[Case]
-    rules: Rules
-    timeout: float
-    budget: float
-    nargs: int = field(default=1)
 
 
 #: The course's own cells run in this kernel (their source text): what :func:`_kernel_sources`
@@ -115,9 +101,6 @@ def course_cell() -> None:
     if src is not None and src.strip():
         _COURSE_CELLS.add(src)
 
-
-#: Set by the trusted planner: checks append to this list instead of running.
-planning: contextvars.ContextVar[list | None] = contextvars.ContextVar("planning", default=None)
 
 #: Functions that already ran past the time limit in this kernel: later checks say so at once
 #: instead of waiting again (keyed weakly: redefining the function clears it).

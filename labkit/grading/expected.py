@@ -345,15 +345,15 @@ def plan_release(nb) -> list:
 
     Runs, in a fresh namespace, the locked code cells that are neither solutions nor the setup
     cell (tagged ``setup``), with every check recording instead of running
-    (:data:`labkit.grading.checks.planning`). Returns the :class:`~labkit.grading.checks.Planned`
+    (:data:`labkit.grading.plans.planning`). Returns the :class:`~labkit.grading.plans.Planned`
     checks in cell order. ValueError names a cell that fails or draws hidden configurations.
     """
-    from labkit.grading import checks
+    from labkit.grading import plans
     from labkit.grading.rules import python_source
 
     ns: dict = {"__name__": "__main__"}
     out: list = []
-    token = checks.planning.set(out)
+    token = plans.planning.set(out)
     try:
         for cell in nb["cells"]:
             meta = (cell.get("metadata") or {}).get("nbgrader") or {}
@@ -373,7 +373,7 @@ def plan_release(nb) -> list:
                     raise ValueError(f"test cell {gid!r} of the release notebook draws hidden configurations: "
                                      "they belong between ### BEGIN HIDDEN TESTS and ### END HIDDEN TESTS")
     finally:
-        checks.planning.reset(token)
+        plans.planning.reset(token)
     return out
 
 

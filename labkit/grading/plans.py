@@ -1,0 +1,34 @@
+"""The planning mode of the checks: what a check records instead of running.
+
+The trusted grader (:mod:`labkit.grading.trusted`) and the release-time expected data
+(:mod:`labkit.grading.expected`) read a notebook's test cells with :data:`planning` set:
+each check then appends a :class:`Planned` to that list and runs nothing. Kept apart from
+:mod:`labkit.grading.checks` so that both can plan without importing the checks.
+"""
+
+from __future__ import annotations
+
+import contextvars
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Planned", "planning"]
+
+
+@dataclass
+class Planned:
+    """A check as the trusted grader plans it: which function, which problem, which cases
+    (:class:`~labkit.grading.problems.Problem`, :class:`~labkit.grading.problems.Case`) and
+    rules (:class:`~labkit.grading.rules.Rules`)."""
+
+    function: str
+    problem: Any
+    cases: list
+    rules: Any
+    timeout: float
+    budget: float
+    nargs: int = field(default=1)
+
+
+#: Set by a planner: checks append to this list instead of running.
+planning: contextvars.ContextVar[list | None] = contextvars.ContextVar("planning", default=None)
