@@ -51,6 +51,19 @@ def _wrong(message: str) -> None:
     print(text if "not right yet" in text[:80] else "Not right yet. " + text)
 
 
+def _returned_array(got, name: str, what: str, where: str, forgot: str, dtype=None):
+    """``got`` as an array, or None after saying what is wrong with it (None, not numbers).
+    ``where``: e.g. " (config a)"; ``forgot``: the line the student may have left out."""
+    if got is None:
+        _wrong(f"{name} returned None{where}. Did you forget {forgot}?")
+        return None
+    try:
+        return np.asarray(got, dtype=dtype)
+    except (TypeError, ValueError):
+        _wrong(f"{name} should return {what}, got a {type(got).__name__}{where}.")
+        return None
+
+
 def _callable(fn, what: str = "your function") -> bool:
     if callable(fn):
         return True
@@ -240,13 +253,8 @@ def _matrix_cases(fn, cases, reference, hint, what: str) -> None:
         except Exception as exc:  # noqa: BLE001 - feedback
             _wrong(f"{name} raised {type(exc).__name__}: {exc} ({label}).")
             return
-        if got is None:
-            _wrong(f"{name} returned None ({label}). Did you forget `return`?")
-            return
-        try:
-            arr = np.asarray(got, dtype=float)
-        except (TypeError, ValueError):
-            _wrong(f"{name} should return {what}, got a {type(got).__name__} ({label}).")
+        arr = _returned_array(got, name, what, f" ({label})", "`return`", float)
+        if arr is None:
             return
         if arr.shape != expected.shape:
             _wrong(f"{name} should return {what} of shape {expected.shape}, got shape {arr.shape} ({label}).")
@@ -457,13 +465,8 @@ def check_frames(fn, model, traj, *, width: int = 160, height: int = 120) -> Non
     except Exception as exc:  # noqa: BLE001 - feedback
         _wrong(f"{name} raised {type(exc).__name__}: {exc}")
         return
-    if frames is None:
-        _wrong(f"{name} returned None. Did you forget `return frames`?")
-        return
-    try:
-        arr = np.asarray(frames)
-    except (TypeError, ValueError):
-        _wrong(f"{name} should return a list of images, got a {type(frames).__name__}.")
+    arr = _returned_array(frames, name, "a list of images", "", "`return frames`")
+    if arr is None:
         return
     want = (len(traj), height, width, 3)
     if arr.shape != want:
