@@ -17,6 +17,7 @@ MuJoCo stores rotations row-major: ``data.xmat[i]`` / ``data.site_xmat[i]`` are 
 
 from __future__ import annotations
 
+import enum
 import numbers
 import pathlib
 
@@ -28,8 +29,17 @@ from labkit.chain import Chain, axis_points, joint_angles
 gl.ensure_configured()  # before the first ``import mujoco``: it picks the GL backend at import
 import mujoco  # noqa: E402
 
-__all__ = ["Kinematics", "check_model", "joint_ids", "full_qpos", "chain_from_model", "chain_to_spec",
+__all__ = ["FrameKind", "Kinematics", "check_model", "joint_ids", "full_qpos", "chain_from_model", "chain_to_spec",
            "chain_to_model", "chain_to_xml", "so101_kinematics", "SO101_ARM_JOINTS", "EE_SITE"]
+
+
+class FrameKind(enum.StrEnum):
+    """The MuJoCo objects a frame is read from: a ``site`` (``site_xpos``/``site_xmat``) or a
+    ``body`` (``xpos``/``xmat``). A member equals its value (``FrameKind.SITE == "site"``)."""
+
+    SITE = "site"
+    BODY = "body"
+
 
 #: The SO-ARM 101 arm joints, base to tip (the sixth joint, ``gripper``, opens the jaw).
 SO101_ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll")
