@@ -15,16 +15,18 @@ What this module adds to ``mujoco.Renderer``:
 
 * the OpenGL backend is chosen before ``mujoco`` is imported (:mod:`labkit.gl`), and a
   missing one is a :class:`~labkit.gl.GLUnavailableError` that says what to install;
-* quality presets. ``"fast"`` turns off shadows, reflections, the skybox and
+* quality presets (:class:`Preset`, or their names). ``"fast"`` turns off shadows, reflections, the skybox and
   multisampling: about 10x faster on a CPU rasteriser (llvmpipe/OSMesa), where the
   default settings manage only a few frames per second. ``"auto"`` picks ``"fast"`` on
   software GL and ``"default"`` on a GPU. Settings that MuJoCo bakes into the GL context
   (shadow map size, multisampling, offscreen buffer size) are set on the model only while
   the context is created and then restored: the caller's model is left as it was;
 * a free camera that frames the robot (its visible geoms, not the floor), looking from
-  the model's own preferred azimuth/elevation (``<visual><global azimuth elevation>``);
-* joint vectors checked against the model (``nq``, or the joints named in ``joints=``),
-  with the model check, joint lookup and ``qpos`` writing of :mod:`labkit.sim`;
+  the model's own preferred azimuth/elevation (``<visual><global azimuth elevation>``):
+  :func:`frame_camera`, from :mod:`labkit.camera`;
+* joint vectors checked against the model (``nq``, or the joints named in ``joints=``:
+  :mod:`labkit.joint_vectors`), with the model check, joint lookup and ``qpos`` writing
+  of :mod:`labkit.sim`;
 * ``show=``: what MuJoCo's own visualization draws on top of the robot, by name
   (:data:`SHOW`): joint axes (``mjtVisFlag.mjVIS_JOINT``), one kind of frame (site, body,
   geom or world frames: ``mjtFrame``), centres of mass, ... as a ``mujoco.MjvOption``
@@ -42,6 +44,7 @@ Pixels are ``uint8`` RGB, row 0 at the top. Distances are metres, angles degrees
 from __future__ import annotations
 
 import copy
+import enum
 import numbers
 
 import numpy as np
@@ -51,18 +54,33 @@ from labkit import _checks, gl, mode, sim
 gl.ensure_configured()
 import mujoco  # noqa: E402  (after the GL backend is chosen, on purpose)
 
+from labkit.camera import frame_camera  # noqa: E402
 from labkit.gl import GLUnavailableError  # noqa: E402
+from labkit.joint_vectors import check_configs, joint_qpos_indices  # noqa: E402
 from labkit.media import Video, save_image, save_video, show_image, show_video  # noqa: E402
 
-__all__ = ["PRESETS", "SHOW", "GLUnavailableError", "RobotRenderer", "Video", "animate", "frame_camera",
-           "joint_qpos_indices", "render_image", "render_trajectory", "resolve_preset",
+__all__ = ["PRESETS", "SHOW", "GLUnavailableError", "Preset", "RobotRenderer", "Video", "animate",
+           "frame_camera", "joint_qpos_indices", "render_image", "render_trajectory", "resolve_preset",
            "save_image", "save_video", "scene_option", "show_image", "show_video"]
 
-#: Quality presets. ``fast``: no shadows, reflections, skybox or multisampling (for CPU
-#: rasterisers). ``default``: the model's own visual settings. ``quality``: the model's
-#: settings with at least 8x multisampling and a 4096 px shadow map. ``auto``: ``fast``
-#: when :func:`labkit.gl.is_software`, else ``default``.
-PRESETS = ("auto", "fast", "default", "quality")
+
+class Preset(enum.StrEnum):
+    """Quality presets; each member equals its string, so ``preset="fast"`` works too.
+
+    ``FAST``: no shadows, reflections, skybox or multisampling (for CPU rasterisers).
+    ``DEFAULT``: the model's own visual settings. ``QUALITY``: the model's settings with
+    at least 8x multisampling and a 4096 px shadow map. ``AUTO``: ``FAST`` when
+    :func:`labkit.gl.is_software`, else ``DEFAULT``.
+    """
+
+    AUTO = "auto"
+    FAST = "fast"
+    DEFAULT = "default"
+    QUALITY = "quality"
+
+
+#: The preset names, as plain strings: ``("auto", "fast", "default", "quality")``.
+PRESETS = tuple(p.value for p in Preset)
 #: (height, width) of the placeholder frames returned in grading mode.
 GRADING_SIZE = (48, 64)
 #: At most this many frames are returned by render_trajectory in grading mode.
@@ -125,176 +143,17 @@ _FAST_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
              mujoco.mjtRndFlag.mjRND_SKYBOX)
 
 
-# --------------------------------------------------------------------------- validation
+# --------------------------------------------------------------------------- presets
 
-def resolve_preset(preset: str) -> str:
-    """``"fast"``, ``"default"`` or ``"quality"``; ``"auto"`` = fast on software GL."""
+def resolve_preset(preset: Preset | str) -> Preset:
+    """``Preset.FAST``, ``DEFAULT`` or ``QUALITY`` for a :class:`Preset` or its name;
+    ``"auto"`` is ``FAST`` on software GL. ``ValueError`` (listing the names) for others."""
     if not isinstance(preset, str) or preset not in PRESETS:
         raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {preset!r}")
-    if preset == "auto":
-        return "fast" if gl.is_software() else "default"
+    preset = Preset(preset)
+    if preset is Preset.AUTO:
+        return Preset.FAST if gl.is_software() else Preset.DEFAULT
     return preset
-
-
-def _joint_label(model, j: int) -> str:
-    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-    return name if name else f"joint #{j}"
-
-
-def _model_joints(model) -> str:
-    widths = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4}
-    parts = []
-    for j in range(model.njnt):
-        w = widths.get(int(model.jnt_type[j]), 1)
-        parts.append(_joint_label(model, j) + (f" ({w} values)" if w > 1 else ""))
-    return ", ".join(parts) if parts else "none"
-
-
-def joint_qpos_indices(model, joints) -> np.ndarray:
-    """qpos addresses ``(k,)`` of the named hinge/slide joints (names or joint ids), in order.
-
-    ``joints=None`` means all of qpos (``arange(nq)``); a single name or id is one joint.
-    The names are resolved by :func:`labkit.sim.joint_ids`.
-    """
-    sim.check_model(model)
-    if joints is None:
-        return np.arange(model.nq)
-    if isinstance(joints, (str, numbers.Integral)):
-        joints = [joints]
-    return model.jnt_qposadr[sim.joint_ids(model, joints)].astype(int)
-
-
-def _expected(model, joints, addr) -> str:
-    if joints is None:
-        return f"nq = {model.nq} values (joints: {_model_joints(model)})"
-    names = [_joint_label(model, j) for j in range(model.njnt)
-             if int(model.jnt_qposadr[j]) in set(addr.tolist())]
-    return f"{addr.size} values, one per joint in joints=({', '.join(names)})"
-
-
-def _configs(model, q, joints, addr, name: str, batch: bool) -> np.ndarray:
-    """``q`` as ``(k,)`` (or ``(T, k)`` if batch) with k = len(addr); clear errors otherwise."""
-    arr = _checks.as_float_array(q, name)
-    want = addr.size
-    if batch:
-        if arr.ndim != 2:
-            extra = " (a single configuration: use render_image)" if arr.ndim == 1 else ""
-            raise ValueError(f"{name} must be a 2-D array (T frames, {want} values), got shape "
-                             f"{_checks.shape_str(arr.shape)}{extra}")
-        if arr.shape[0] == 0:
-            raise ValueError(f"{name} has no frames (shape {_checks.shape_str(arr.shape)})")
-    elif arr.ndim != 1:
-        raise ValueError(f"{name} must be a 1-D joint vector, got shape "
-                         f"{_checks.shape_str(arr.shape)}")
-    if arr.shape[-1] != want:
-        hint = ""
-        if joints is None and arr.shape[-1] < model.nq:
-            hint = (" If these are only some of the joints, name them with "
-                    "joints=[...] (the others stay at the model's qpos0).")
-        raise ValueError(f"{name} has {arr.shape[-1]} values per configuration but the model "
-                         f"expects {_expected(model, joints, addr)}.{hint}")
-    return arr
-
-
-# --------------------------------------------------------------------------- camera
-
-def _robot_geoms(model, option: mujoco.MjvOption | None = None) -> np.ndarray:
-    """Ids of the geoms that belong to moving or mounted parts (not the world body) and
-    that are drawn with the default visibility options."""
-    groups = np.asarray((option or mujoco.MjvOption()).geomgroup, dtype=bool)
-    grp = model.geom_group
-    in_range = (grp >= 0) & (grp < groups.size)
-    visible = np.zeros(model.ngeom, bool)
-    visible[in_range] = groups[grp[in_range]]
-    keep = visible & (model.geom_bodyid != 0) & (model.geom_rgba[:, 3] > 0)
-    return np.flatnonzero(keep)
-
-
-def _geom_corners(model, data, ids: np.ndarray) -> np.ndarray:
-    """World coordinates ``(k*8, 3)`` of the corners of the geoms' bounding boxes."""
-    aabb = model.geom_aabb[ids]                       # (k, 6): centre, half sizes (geom frame)
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
-                     dtype=float)
-    local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]      # (k, 8, 3)
-    R = data.geom_xmat[ids].reshape(-1, 3, 3)
-    world = np.einsum("kij,kcj->kci", R, local) + data.geom_xpos[ids][:, None, :]
-    return world.reshape(-1, 3)
-
-
-def _camera_basis(azimuth: float, elevation: float):
-    """Forward/right/up unit vectors of MuJoCo's free camera (angles in degrees)."""
-    a, e = np.deg2rad(azimuth), np.deg2rad(elevation)
-    forward = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-    up = np.array([-np.sin(e) * np.cos(a), -np.sin(e) * np.sin(a), np.cos(e)])
-    return forward, np.cross(forward, up), up
-
-
-def frame_camera(model, qpos=None, *, data=None, azimuth: float | None = None,
-                 elevation: float | None = None, margin: float = 1.1, aspect: float = 4 / 3,
-                 joints=None) -> mujoco.MjvCamera:
-    """A free camera aimed at the robot and far enough back to see all of it.
-
-    ``qpos``: one configuration ``(k,)`` or several ``(T, k)`` (all of qpos, or the
-    ``joints`` named); the camera is fitted to the union of the robot's bounding boxes
-    over them, so one camera can follow a whole trajectory. With ``data`` instead, its
-    current (already computed) state is used. ``azimuth``/``elevation`` (degrees) default
-    to the model's ``<visual><global>`` values; ``margin`` > 1 leaves a border; ``aspect``
-    = width / height of the image. The robot is everything drawn that is not attached to
-    the world body (the floor and other world geoms are ignored).
-    """
-    sim.check_model(model)
-    az = float(model.vis.global_.azimuth if azimuth is None else azimuth)
-    el = float(model.vis.global_.elevation if elevation is None else elevation)
-    if not -90 < el < 90:
-        raise ValueError(f"elevation must be between -90 and 90 degrees (exclusive), got {el}")
-    if not (isinstance(margin, numbers.Real) and margin >= 1):
-        raise ValueError(f"margin must be a number >= 1, got {margin!r}")
-    if not (isinstance(aspect, numbers.Real) and aspect > 0):
-        raise ValueError(f"aspect must be a positive width/height ratio, got {aspect!r}")
-
-    ids = _robot_geoms(model)
-    if data is not None and qpos is not None:
-        raise ValueError("pass either qpos or data to frame_camera, not both")
-    if data is not None:
-        if not isinstance(data, mujoco.MjData):
-            raise TypeError(f"data must be a mujoco.MjData, got {type(data).__name__}")
-        corners = _geom_corners(model, data, ids) if ids.size else np.zeros((0, 3))
-    else:
-        addr = joint_qpos_indices(model, joints)
-        if qpos is None:
-            q = model.qpos0[addr][None]
-        else:
-            q = _checks.as_float_array(qpos, "qpos")
-            q = _configs(model, q if q.ndim == 2 else q[None], joints, addr, "qpos", batch=True)
-        scratch = mujoco.MjData(model)
-        pts = []
-        for row in q:
-            scratch.qpos[:] = sim.full_qpos(model, addr, row)
-            mujoco.mj_kinematics(model, scratch)
-            if ids.size:
-                pts.append(_geom_corners(model, scratch, ids))
-        corners = np.concatenate(pts) if pts else np.zeros((0, 3))
-
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.azimuth, cam.elevation = az, el
-    if corners.shape[0] == 0:  # nothing but world geoms: fall back on MuJoCo's statistic
-        cam.lookat[:] = model.stat.center
-        cam.distance = 1.5 * model.stat.extent
-        return cam
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    forward, right, up = _camera_basis(az, el)
-    rel = corners - centre
-    # A corner p (relative to the look-at point) is at depth p.f + d in front of a camera
-    # at distance d; it is inside the view when |p.r| <= depth tan(fovx/2) and likewise up.
-    tan_y = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
-    tan_x = aspect * tan_y
-    d = np.max(np.maximum(np.abs(rel @ right) / tan_x, np.abs(rel @ up) / tan_y) - rel @ forward)
-    radius = 0.5 * np.linalg.norm(hi - lo)
-    cam.lookat[:] = centre
-    cam.distance = float(max(margin * d, 1.05 * radius, 1e-3))
-    return cam
 
 
 # --------------------------------------------------------------------------- renderer
@@ -306,7 +165,7 @@ class RobotRenderer:
     context if needed). ``camera``: ``None`` (frame the robot, fitted to the first
     configuration rendered or to :meth:`frame`), a dict of :func:`frame_camera` options
     (``azimuth``, ``elevation``, ``margin``), a model camera name or id, or a
-    ``mujoco.MjvCamera``. ``preset``: see :data:`PRESETS`. ``joints``: names of the
+    ``mujoco.MjvCamera``. ``preset``: a :class:`Preset` or its name. ``joints``: names of the
     hinge/slide joints whose values :meth:`render` receives (default: all of qpos).
     ``show``: what MuJoCo's visualization adds (joint axes, site frames, ...; see :data:`SHOW`);
     ``show_scale``: a factor (> 0) on the size of those joint arrows and frames (MuJoCo sizes
@@ -316,7 +175,7 @@ class RobotRenderer:
     """
 
     def __init__(self, model, width: int = 640, height: int = 480, *, camera=None,
-                 preset: str = "auto", joints=None, show=(), show_scale: float = 1.0):
+                 preset: Preset | str = Preset.AUTO, joints=None, show=(), show_scale: float = 1.0):
         self._renderer = None  # first, so that close()/__del__ work if a check below fails
         sim.check_model(model)
         self.width, self.height = _checks.image_size(width, height, MAX_SIDE)
@@ -328,7 +187,7 @@ class RobotRenderer:
         self._addr = joint_qpos_indices(model, joints)
         self._data = mujoco.MjData(model)
         self._camera, self._frame_opts = self._parse_camera(camera)
-        self.grading = mode.run_mode() == "grading"
+        self.grading = mode.run_mode() is mode.Mode.GRADING
         if self.grading:  # no GL context at all; render() returns placeholders
             return
         self._renderer = self._open()
@@ -367,9 +226,9 @@ class RobotRenderer:
         saved = (q.shadowsize, q.offsamples, g.offwidth, g.offheight)
         try:
             # Baked into the GL context when it is created: set, create, restore.
-            if self.preset == "fast":
+            if self.preset is Preset.FAST:
                 q.shadowsize, q.offsamples = 0, 0
-            elif self.preset == "quality":
+            elif self.preset is Preset.QUALITY:
                 q.shadowsize, q.offsamples = max(q.shadowsize, 4096), max(q.offsamples, 8)
             g.offwidth, g.offheight = max(g.offwidth, self.width), max(g.offheight, self.height)
             try:
@@ -380,7 +239,7 @@ class RobotRenderer:
                     f"{type(exc).__name__}: {exc}\n{gl.install_hint()}") from exc
         finally:
             q.shadowsize, q.offsamples, g.offwidth, g.offheight = saved
-        if self.preset == "fast":
+        if self.preset is Preset.FAST:
             for flag in _FAST_OFF:
                 renderer.scene.flags[flag] = 0
         return renderer
@@ -406,7 +265,7 @@ class RobotRenderer:
         (the caller's data is not modified).
         """
         if qpos is not None:
-            q = _configs(self.model, qpos, self.joints, self._addr, "qpos", batch=False)
+            q = check_configs(self.model, qpos, self.joints, self._addr, "qpos", batch=False)
         if self.grading:
             return np.zeros(GRADING_SIZE + (3,), np.uint8)
         if self._renderer is None:
@@ -460,7 +319,7 @@ class RobotRenderer:
 
 
 def render_image(model, qpos=None, *, data=None, width: int = 640, height: int = 480,
-                 camera=None, preset: str = "auto", joints=None, show=(),
+                 camera=None, preset: Preset | str = Preset.AUTO, joints=None, show=(),
                  show_scale: float = 1.0) -> np.ndarray:
     """One image ``(height, width, 3)`` uint8 of ``model`` at ``qpos`` (or ``data``).
 
@@ -475,7 +334,7 @@ def render_image(model, qpos=None, *, data=None, width: int = 640, height: int =
 
 
 def _progress(iterable, total: int, progress: bool | None, desc: str):
-    show = progress if progress is not None else (mode.run_mode() == "student" and total >= 30)
+    show = progress if progress is not None else (mode.run_mode() is mode.Mode.STUDENT and total >= 30)
     if not show:
         return iterable
     from tqdm.auto import tqdm  # imported here: only needed with a visible bar
@@ -483,7 +342,7 @@ def _progress(iterable, total: int, progress: bool | None, desc: str):
 
 
 def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, camera=None,
-                      preset: str = "auto", progress: bool | None = None,
+                      preset: Preset | str = Preset.AUTO, progress: bool | None = None,
                       joints=None, show=(), show_scale: float = 1.0) -> np.ndarray:
     """Frames ``(T, height, width, 3)`` uint8 along a joint trajectory, one GL context.
 
@@ -496,8 +355,8 @@ def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, 
     sim.check_model(model)
     _checks.image_size(width, height, MAX_SIDE)
     addr = joint_qpos_indices(model, joints)
-    traj = _configs(model, qpos_traj, joints, addr, "qpos_traj", batch=True)
-    if mode.run_mode() == "grading":
+    traj = check_configs(model, qpos_traj, joints, addr, "qpos_traj", batch=True)
+    if mode.run_mode() is mode.Mode.GRADING:
         return np.zeros((min(len(traj), GRADING_MAX_FRAMES),) + GRADING_SIZE + (3,), np.uint8)
     with RobotRenderer(model, width, height, camera=camera, preset=preset,
                        joints=joints, show=show, show_scale=show_scale) as r:
@@ -511,7 +370,7 @@ def render_trajectory(model, qpos_traj, *, width: int = 640, height: int = 480, 
 
 
 def animate(model, qpos_traj, *, fps: float = 30, width: int = 640, height: int = 480,
-            camera=None, preset: str = "auto", joints=None, progress: bool | None = None,
+            camera=None, preset: Preset | str = Preset.AUTO, joints=None, progress: bool | None = None,
             path=None, show=(), show_scale: float = 1.0) -> Video:
     """Render a trajectory and return a :class:`Video` (shown when it ends a notebook cell).
 
