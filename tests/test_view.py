@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from labkit import gl, robots, sim, view
+from labkit.view import page as page_mod
 from labkit.view import scene as scene_mod
 
 gl.ensure_configured()
@@ -217,17 +218,17 @@ def test_sweep_poses_are_mujocos(three_r):
 
 
 def test_static_html_is_self_contained(three_r, monkeypatch):
-    monkeypatch.setattr(view, "_LIB_SENT", False)
+    monkeypatch.setattr(page_mod, "_LIB_SENT", False)
     v = view.show(three_r, static=True, trace="ee")
     first = v._repr_mimebundle_()["text/html"]
     second = v._repr_mimebundle_()["text/html"]
     assert first.count("data-labkit-view-lib") == 1 and "data-labkit-view-lib" not in second
     assert view.bundle()[:200].replace("</", "<\\/") in first
-    outside = first.replace(view._script_text(view.bundle()), "")
+    outside = first.replace(page_mod._script_text(view.bundle()), "")
     assert not re.search(r"""(src|href)\s*=\s*["']?https?:""", outside), "the page must not load anything"
     payload = json.loads(re.search(r'type="application/json"[^>]*>(.*?)</script>', first, re.S).group(1))
     assert payload["scene"]["nbody"] == three_r.nbody and len(payload["sweep"]["poses"]) == 3
-    assert "</script" not in view._script_text("a</script>b")
+    assert "</script" not in page_mod._script_text("a</script>b")
 
 
 def test_modes_decide_what_is_shown(three_r, monkeypatch):

@@ -32,6 +32,7 @@ gl.ensure_configured()  # before mujoco is imported, so labkit.render can still 
 import mujoco  # noqa: E402
 
 from labkit import sim  # noqa: E402
+from labkit.camera import frame_camera  # noqa: E402
 
 __all__ = ["MAX_FACES", "GEOM_TYPES", "Scene", "extract", "body_poses", "check_data", "frame_of"]
 
@@ -254,7 +255,7 @@ def _simplify(vert: np.ndarray, face: np.ndarray, target: int) -> tuple[np.ndarr
     if key not in _SIMPLIFIED:
         v, f = _weld(vert, face)
         if target < f.shape[0]:
-            import fast_simplification
+            import fast_simplification  # heavy (~0.1 s): only a model with big meshes needs it
 
             # Asking for more than it can reach makes it iterate for seconds in vain.
             reachable = max(int(target), int(_QUADRIC_REACH * f.shape[0]))
@@ -364,9 +365,8 @@ def extract(model, data, *, groups=(0, 1, 2), sites=True, trace: str | None = No
                 raise ValueError(f"sites: {s!r} is not a site of this model; it has {have or 'none'}")
             sids.append(sid)
 
-    from labkit import render  # the same framing as the still images (needs no OpenGL)
-
-    cam = camera if camera is not None else render.frame_camera(model, data=data)
+    # the same framing as labkit.render's still images (needs no OpenGL)
+    cam = camera if camera is not None else frame_camera(model, data=data)
     if not isinstance(cam, mujoco.MjvCamera):
         raise TypeError(f"camera must be a mujoco.MjvCamera, got {type(cam).__name__}")
     # About the robot's radius: the half-height of the view at the look-at point.
