@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import shutil
 import warnings
 
 import numpy as np
@@ -31,12 +32,11 @@ def _ensure_ffmpeg() -> None:
     global _ffmpeg_ready
     if _ffmpeg_ready:
         return
-    import mediapy
+    import mediapy  # heavy (~0.5 s): only what shows or saves pixels imports it
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional: a system ffmpeg does instead
         mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
     except (ImportError, RuntimeError) as exc:
-        import shutil
         if shutil.which("ffmpeg") is None:
             raise RuntimeError("No ffmpeg for video encoding: install imageio-ffmpeg "
                                "(pip install 'imageio-ffmpeg>=0.5,<0.8') or a system ffmpeg"
@@ -72,7 +72,7 @@ def _check_image(img, name: str = "img") -> np.ndarray:
 
 def _can_show() -> bool:
     global _warned_no_notebook
-    if mode.run_mode() == "grading":
+    if mode.run_mode() is mode.Mode.GRADING:
         return False
     if mode.in_notebook():
         return True
@@ -94,7 +94,7 @@ def show_image(img, *, title: str | None = None, width: int | None = None) -> No
     """Display an image inline in a notebook (no-op in grading mode or outside notebooks)."""
     arr = _check_image(img)
     if _can_show():
-        import mediapy
+        import mediapy  # heavy (~0.5 s): see _ensure_ffmpeg
         mediapy.show_image(arr, title=title, width=width)
 
 
@@ -107,7 +107,7 @@ def show_video(frames, fps: float = 30, *, title: str | None = None,
     if codec not in ("h264", "gif"):
         raise ValueError(f"codec must be 'h264' or 'gif', got {codec!r}")
     if _can_show():
-        import mediapy
+        import mediapy  # heavy (~0.5 s): see _ensure_ffmpeg
         _ensure_ffmpeg()
         mediapy.show_video(arr, fps=fps, title=title, width=width, codec=codec)
 
@@ -124,7 +124,7 @@ def save_video(frames, path, fps: float = 30) -> pathlib.Path:
     if suffix not in (".mp4", ".gif"):
         raise ValueError(f"path must end in .mp4 or .gif, got {str(path)!r}")
     p = _writable(path)
-    import mediapy
+    import mediapy  # heavy (~0.5 s): see _ensure_ffmpeg
     _ensure_ffmpeg()
     mediapy.write_video(p, arr, fps=fps, codec="gif" if suffix == ".gif" else "h264")
     return p
@@ -134,7 +134,7 @@ def save_image(img, path) -> pathlib.Path:
     """Write an image to ``path`` (format from the suffix, e.g. ``.png``). Returns the path."""
     arr = _check_image(img)
     p = _writable(path)
-    import mediapy
+    import mediapy  # heavy (~0.5 s): see _ensure_ffmpeg
     mediapy.write_image(p, arr)
     return p
 
@@ -157,9 +157,9 @@ class Video:
         return f"<Video: {t} frames, {w}x{h} px, {self.fps:g} fps, {t / self.fps:.2f} s>"
 
     def _repr_html_(self) -> str | None:
-        if mode.run_mode() == "grading":
+        if mode.run_mode() is mode.Mode.GRADING:
             return None  # falls back to the text repr
-        import mediapy
+        import mediapy  # heavy (~0.5 s): see _ensure_ffmpeg
         _ensure_ffmpeg()
         return mediapy.show_video(self.frames, fps=self.fps, return_html=True)
 

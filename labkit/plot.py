@@ -27,7 +27,7 @@ SCHEMATIC_COLORS = {"joint": "#9db4d6", "axis": "#6a1b9a", "link": "0.45", "dime
 def axes3d(ax=None, *, figsize=(6, 6)):
     """``ax`` if it is a 3-D Axes; a new figure with one 3-D Axes if ``ax`` is None."""
     if ax is None:
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # heavy (~0.4 s): only a new figure needs pyplot
         fig = plt.figure(figsize=figsize)
         return fig.add_subplot(projection="3d")
     if getattr(ax, "name", None) != "3d":
@@ -138,7 +138,7 @@ def _draw_cylinder(ax, centre, d, radius: float, half: float, color, alpha: floa
 
 
 def _draw_box(ax, centre, d, half_width: float, half: float, color, alpha: float) -> None:
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # heavy: matplotlib, as in axes3d
 
     e1, e2 = _orthonormal_basis(d)
     corners = [centre + sa * half * d + sb * half_width * e1 + sc * half_width * e2
@@ -322,7 +322,7 @@ def error_table(rows, columns, values, ax=None, *, fmt: str = "{:.2e}", title: s
         raise ValueError(f"values must have shape ({len(rows)}, {len(columns)}) = (rows, columns), "
                          f"got {_checks.shape_str(vals.shape)}")
     if ax is None:
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # heavy (~0.4 s): only a new figure needs pyplot
         _, ax = plt.subplots(figsize=(1.6 * (len(columns) + 1), 0.4 * (len(rows) + 1) + 0.4))
     ax.axis("off")
     cells = [[fmt.format(v) for v in row] for row in vals]
