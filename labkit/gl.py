@@ -18,9 +18,9 @@ process by letting MuJoCo itself render one frame in a child process
 * grading mode (:class:`labkit.mode.Mode`): no probe, rendering off.
 
 Software GL (OSMesa, or a ``GL_RENDERER`` naming llvmpipe and the like) makes
-:func:`is_software` true: the fast render preset. ``LABKIT_GL_PROBE_DISABLE``: backends
-(``egl``, ``osmesa``, comma-separated) to treat as missing without trying them; a test
-hook, and a way past a broken EGL driver.
+:func:`is_software` true: the fast render preset (:attr:`labkit.render.Preset.FAST`).
+``LABKIT_GL_PROBE_DISABLE``: backends (``egl``, ``osmesa``, comma-separated) to treat as
+missing without trying them; a test hook, and a way past a broken EGL driver.
 """
 
 from __future__ import annotations
