@@ -15,7 +15,7 @@ __all__ = ["png_data_uri", "still"]
 
 def png_data_uri(img: np.ndarray) -> str:
     """``data:image/png;base64,...`` of an image ``(H, W, 3)`` uint8 RGB (row 0 at the top)."""
-    from PIL import Image  # heavy for what it does here: only a view that shows a still needs it
+    from PIL import Image  # heavy: a live view needs Pillow only where the browser has no WebGL
 
     buf = io.BytesIO()
     Image.fromarray(np.asarray(img, np.uint8)).save(buf, format="PNG", optimize=True)
