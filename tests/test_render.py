@@ -11,11 +11,12 @@ import os
 import pathlib
 import warnings
 
-import mujoco
 import numpy as np
 import pytest
 
 from labkit import gl, media, render, trajectory
+
+import mujoco  # noqa: E402  after labkit, which picks the GL backend MuJoCo binds at import
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 MENAGERIE = pathlib.Path(os.environ.get("MENAGERIE_ROOT", REPO.parent / "shared" / "menagerie"))
