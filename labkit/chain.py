@@ -12,24 +12,34 @@ rather than silently scaling the joint variable.
 
 ``theta`` of shape ``(n,)`` gives one result (``(4, 4)`` or ``(6, n)``); shape
 ``(N, n)`` gives a stacked batch ``(N, 4, 4)`` / ``(N, 6, n)``, computed with
-array operations over the batch (the only Python loop is over the n joints).
+array operations over the batch (the only Python loop is over the n joints; the
+kernels are in :mod:`labkit._poe`). ``jacobian_fd`` names its frame with :class:`Frame`.
 """
 
 from __future__ import annotations
 
+import enum
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from labkit import _checks
-from labkit.lie import adjoint_unchecked, inverse_unchecked, log_se3_unchecked, skew_unchecked
+from labkit import _checks, _poe
+from labkit.lie import adjoint_unchecked, inverse_unchecked, log_se3_unchecked
 
-__all__ = ["Chain", "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd",
+__all__ = ["Chain", "Frame", "fk_space", "fk_body", "jacobian_space", "jacobian_body", "jacobian_fd",
            "screw_list", "joint_angles", "joint_limits", "axis_points"]
 
 _UNIT_TOL = 1e-6
+
+
+class Frame(enum.StrEnum):
+    """The frame a twist or Jacobian is expressed in: ``space`` (the base frame) or ``body``
+    (the end-effector frame). A member equals its value (``Frame.BODY == "body"``)."""
+
+    SPACE = "space"
+    BODY = "body"
 
 
 # --------------------------------------------------------------------------- validation
@@ -119,125 +129,7 @@ def _home(M, name: str = "M") -> np.ndarray:
     return M
 
 
-# --------------------------------------------------------------------------- kernels
-
-def _joint_constants(S: np.ndarray):
-    """Per-joint constants: ``K = [w]`` and ``K^2`` ``(n, 3, 3)``, and ``V = [v, Kv, K^2 v, w]`` ``(n, 3, 4)``.
-
-    For a unit or zero ``w``, ``exp([S] t)`` has ``R = I + sin(t) K + (1 - cos t) K^2`` and
-    ``p = t v + (1 - cos t) K v + (t - sin t) K^2 v``. Multiplying the running rotation by
-    these constants once per joint (a BLAS call over the whole batch) gives every term
-    needed for the next pose and the next Jacobian column.
-    """
-    w, v = S[:3].T, S[3:].T                                   # (n, 3)
-    K = skew_unchecked(w)
-    K2 = K @ K
-    V = np.stack([v, (K @ v[..., None])[..., 0], (K2 @ v[..., None])[..., 0], w], axis=-1)
-    return K, K2, V
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.cross carries per-call overhead that dominates for (N, 3) batches.
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _walk(S: np.ndarray, th: np.ndarray, R0: np.ndarray | None, p0: np.ndarray | None,
-          order, want_jacobian: bool, consts=None):
-    """Multiply ``T0 exp([S_i] th_i)`` for i in ``order``, returning ``(R, p, J)``.
-
-    ``R0 = None`` means the identity (and ``p0 = None`` the origin); ``R0``/``p0`` are
-    single ``(3, 3)``/``(3,)`` values. With ``want_jacobian`` column i of J is
-    ``Ad_T S_i`` for the T accumulated *before* joint i: ``(R w_i, p x R w_i + R v_i)``.
-    ``consts``: ``_joint_constants(S)`` when already known. Shapes follow ``th``:
-    ``(..., 3, 3)``, ``(..., 3)``, ``(..., 6, n)``.
-    """
-    K, K2, V = _joint_constants(S) if consts is None else consts
-    if th.ndim == 1:
-        return _walk_one(K, K2, V, th, R0, p0, order, want_jacobian)
-    batch, n = th.shape[:-1], th.shape[-1]
-    R, p, J = _walk_batch(K, K2, V, th.reshape(-1, n), R0, p0, order, want_jacobian)
-    R = np.moveaxis(R, -1, 0).reshape(batch + (3, 3))
-    p = np.moveaxis(p, -1, 0).reshape(batch + (3,))
-    if J is not None:
-        J = np.moveaxis(J, -1, 0).reshape(batch + (6, n))
-    return R, p, J
-
-
-def _rotate_rows(R: np.ndarray, x) -> np.ndarray:
-    """``R x`` in batch-last layout: ``R`` (3, 3, N), ``x`` (3,) constant or (3, N); zeros skipped."""
-    out = np.zeros(R.shape[1:]) if np.ndim(x) == 1 else np.zeros_like(x)
-    for j in range(3):
-        if np.ndim(x) == 1 and x[j] == 0:
-            continue
-        out += R[:, j] * x[j]
-    return out
-
-
-def _walk_batch(K, K2, V, th, R0, p0, order, want_jacobian: bool):
-    """``_walk`` over ``th`` of shape (N, n), in batch-last layout.
-
-    Every entry of R and p is a contiguous (N,) row, so each scalar formula is one
-    vectorised multiply-add over the batch, and the entries that the joint's
-    constant K, K^2 leave at zero (most of them for axis-aligned joints) are skipped.
-    Returns R (3, 3, N), p (3, N), J (6, n, N) or None.
-    """
-    N = th.shape[0]
-    t = np.ascontiguousarray(th.T)
-    s, c1 = np.sin(t), 1 - np.cos(t)
-    d = t - s
-    R = np.empty((3, 3, N))
-    R[...] = (np.eye(3) if R0 is None else R0)[..., None]
-    p = np.zeros((3, N))
-    if p0 is not None:
-        p += np.asarray(p0)[:, None]
-    J = np.empty((6, th.shape[1], N)) if want_jacobian else None
-    for i in order:
-        if want_jacobian:
-            w = _rotate_rows(R, V[i, :, 3])
-            J[:3, i] = w
-            J[3, i] = p[1] * w[2] - p[2] * w[1]
-            J[4, i] = p[2] * w[0] - p[0] * w[2]
-            J[5, i] = p[0] * w[1] - p[1] * w[0]
-            J[3:, i] += _rotate_rows(R, V[i, :, 0])
-        # p <- p + R p_i,  p_i = t v + (1 - cos) K v + (t - sin) K^2 v
-        p += _rotate_rows(R, t[i] * V[i, :, 0, None] + c1[i] * V[i, :, 1, None] + d[i] * V[i, :, 2, None])
-        # R <- R (I + sin K + (1 - cos) K^2), one (j, b) entry of the bracket at a time
-        R_next = R.copy()
-        for j in range(3):
-            for b in range(3):
-                k, k2 = K[i, j, b], K2[i, j, b]
-                if k == 0 and k2 == 0:
-                    continue
-                R_next[:, b] += R[:, j] * (k * s[i] + k2 * c1[i])
-        R = R_next
-    return R, p, J
-
-
-def _walk_one(K, K2, V, th, R0, p0, order, want_jacobian: bool):
-    """``_walk`` for a single configuration: all joint motions at once, then n small products.
-
-    The batch kernel's per-joint array bookkeeping costs more than the arithmetic
-    for one pose; this path keeps single calls (grading, finite differences) cheap.
-    """
-    s, c1 = np.sin(th), 1 - np.cos(th)
-    R_j = np.eye(3) + s[:, None, None] * K + c1[:, None, None] * K2
-    p_j = th[:, None] * V[..., 0] + c1[:, None] * V[..., 1] + (th - s)[:, None] * V[..., 2]
-    R = np.eye(3) if R0 is None else R0
-    p = np.zeros(3) if p0 is None else p0
-    J = np.empty((6, th.shape[0])) if want_jacobian else None
-    for i in order:
-        if want_jacobian:
-            w = R @ V[i, :, 3]
-            J[:3, i] = w
-            J[3:, i] = _cross(p, w) + R @ V[i, :, 0]
-        p = p + R @ p_j[i]
-        R = R @ R_j[i]
-    return R, p, J
-
+# --------------------------------------------------------------------------- axis points
 
 def axis_points(S_list) -> np.ndarray:
     """A point on each joint axis at home, ``(n, 3)``, for drawing and building bodies.
@@ -256,19 +148,6 @@ def axis_points(S_list) -> np.ndarray:
         pts[i] = prev
     return pts
 
-
-def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    T = np.zeros(R.shape[:-2] + (4, 4))
-    T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
-    return T
-
-
-def _compose_space(S: np.ndarray, th: np.ndarray, M: np.ndarray | None, want_jacobian: bool,
-                   consts=None):
-    """Walk the chain base to tip, returning ``(T, J_s)``; T is None when M is None."""
-    R, p, J = _walk(S, th, None, None, range(S.shape[1]), want_jacobian, consts)
-    T = None if M is None else _pose(R @ M[:3, :3], p + R @ M[:3, 3])
-    return T, J
 
 
 # --------------------------------------------------------------------------- public API
@@ -295,7 +174,7 @@ def fk_space(S_list, M, theta) -> np.ndarray:
     S = screw_list(S_list)
     M = _home(M)
     th = joint_angles(theta, S.shape[1])
-    return _compose_space(S, th, M, want_jacobian=False)[0]
+    return _poe.compose_space(S, th, M, want_jacobian=False)[0]
 
 
 def jacobian_space(S_list, theta) -> np.ndarray:
@@ -318,7 +197,7 @@ def jacobian_space(S_list, theta) -> np.ndarray:
     """
     S = screw_list(S_list)
     th = joint_angles(theta, S.shape[1])
-    return _compose_space(S, th, None, want_jacobian=True)[1]
+    return _poe.compose_space(S, th, None, want_jacobian=True)[1]
 
 
 def fk_body(B_list, M, theta) -> np.ndarray:
@@ -340,8 +219,8 @@ def fk_body(B_list, M, theta) -> np.ndarray:
     B = screw_list(B_list, "B_list")
     M = _home(M)
     th = joint_angles(theta, B.shape[1])
-    R, p, _ = _walk(B, th, M[:3, :3], M[:3, 3], range(B.shape[1]), want_jacobian=False)
-    return _pose(R, p)
+    R, p, _ = _poe.walk(B, th, M[:3, :3], M[:3, 3], range(B.shape[1]), want_jacobian=False)
+    return _poe.pose(R, p)
 
 
 def jacobian_body(B_list, theta) -> np.ndarray:
@@ -365,16 +244,17 @@ def jacobian_body(B_list, theta) -> np.ndarray:
     th = joint_angles(theta, B.shape[1])
     # Walking tip to base with exp(-[B_i] th_i) accumulates exactly the transforms
     # whose adjoints the columns need.
-    return _walk(B, -th, None, None, range(B.shape[1] - 1, -1, -1), want_jacobian=True)[2]
+    return _poe.walk(B, -th, None, None, range(B.shape[1] - 1, -1, -1), want_jacobian=True)[2]
 
 
 def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
-                frame: str = "space") -> np.ndarray:
+                frame: Frame | str = Frame.SPACE) -> np.ndarray:
     """Finite-difference Jacobian ``(6, n)`` of any forward-kinematics function.
 
     ``fk``: maps ``(n,)`` joint values to a ``(4, 4)`` pose. Column i is the twist
     ``(log(T(theta + h e_i) T^-1) - log(T(theta - h e_i) T^-1)) / 2h`` (space frame) or
-    with ``T^-1 T(.)`` (``frame="body"``): central differences, error O(h^2) ~ 1e-12.
+    with ``T^-1 T(.)`` (``frame="body"``, :attr:`Frame.BODY`): central differences, error
+    O(h^2) ~ 1e-12. ``frame``: a :class:`Frame` or its value, ``"space"`` or ``"body"``.
 
     A check of an analytic Jacobian, as the notebooks do it:
 
@@ -384,8 +264,11 @@ def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
     >>> bool(np.abs(jacobian_fd(arm.fk, theta) - arm.jacobian(theta)).max() < 1e-8)
     True
     """
-    if frame not in ("space", "body"):
-        raise ValueError(f"frame must be 'space' or 'body', got {frame!r}")
+    try:
+        frame = Frame(frame)
+    except ValueError:
+        choices = " or ".join(repr(f.value) for f in Frame)
+        raise ValueError(f"frame must be {choices}, got {frame!r}") from None
     if not callable(fk):
         raise TypeError(f"fk must be a function theta -> 4x4 pose, got {type(fk).__name__}")
     if isinstance(h, bool) or not (isinstance(h, numbers.Real) and 0 < h < 1e-1):
@@ -403,7 +286,7 @@ def jacobian_fd(fk: Callable[[np.ndarray], np.ndarray], theta, h: float = 1e-6,
         e = np.zeros_like(th)
         e[i] = h
         Tp, Tm = pose(th + e), pose(th - e)
-        if frame == "space":
+        if frame is Frame.SPACE:
             dp, dm = Tp @ T_inv, Tm @ T_inv
         else:
             dp, dm = T_inv @ Tp, T_inv @ Tm
@@ -479,7 +362,7 @@ class Chain:
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "joint_names", names)
         object.__setattr__(self, "limits", limits)
-        object.__setattr__(self, "_consts", _joint_constants(S))
+        object.__setattr__(self, "_consts", _poe.joint_constants(S))
 
     @property
     def n(self) -> int:
@@ -500,17 +383,17 @@ class Chain:
     def fk(self, theta) -> np.ndarray:
         """End-effector pose(s) in the base frame: ``(4, 4)`` or ``(N, 4, 4)``."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, self.M, False, self._consts)[0]
+        return _poe.compose_space(self.S_list, th, self.M, False, self._consts)[0]
 
     def jacobian(self, theta) -> np.ndarray:
         """Space Jacobian ``(6, n)`` or ``(N, 6, n)``."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, None, True, self._consts)[1]
+        return _poe.compose_space(self.S_list, th, None, True, self._consts)[1]
 
     def fk_and_jacobian(self, theta):
         """Both in one pass: ``(T, J_s)``, shapes as :meth:`fk` and :meth:`jacobian`."""
         th = joint_angles(theta, self.n)
-        return _compose_space(self.S_list, th, self.M, True, self._consts)
+        return _poe.compose_space(self.S_list, th, self.M, True, self._consts)
 
     def jacobian_body(self, theta) -> np.ndarray:
         """Body Jacobian ``(6, n)`` or ``(N, 6, n)`` in the end-effector frame."""
@@ -528,7 +411,7 @@ class Chain:
         out = np.empty((self.n, 2, 3))
         for i, q in enumerate(axis_points(self.S_list)):
             # The transform that carries axis i is the product of the joints before it.
-            R, p, _ = _walk(self.S_list, th, None, None, range(i), False, self._consts)
+            R, p, _ = _poe.walk(self.S_list, th, None, None, range(i), False, self._consts)
             w, v = self.S_list[:3, i], self.S_list[3:, i]
             out[i, 0] = R @ q + p
             out[i, 1] = R @ (w if np.linalg.norm(w) > 0.5 else v)

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import labkit as lk
 from labkit import robots
 from labkit.grading.answers import six_r
-from labkit.chain import Chain
+from labkit.chain import Chain, Frame
 
 DEG = math.pi / 180
 
@@ -196,6 +196,16 @@ def test_jacobian_fd_against_plain_differences_of_position():
         e[i] = h
         dp = (chain.fk(th + e)[:3, 3] - chain.fk(th - e)[:3, 3]) / (2 * h)
         np.testing.assert_allclose(dp, J[3:, i] + np.cross(J[:3, i], p), atol=1e-8)
+
+
+def test_jacobian_fd_takes_a_frame_member_or_its_string():
+    chain = robots.three_r()
+    th = np.array([30, -45, 60]) * DEG
+    assert [f.value for f in Frame] == ["space", "body"] and Frame.BODY == "body"
+    for frame, analytic in ((Frame.SPACE, chain.jacobian), (Frame.BODY, chain.jacobian_body)):
+        np.testing.assert_array_equal(lk.jacobian_fd(chain.fk, th, frame=frame),
+                                      lk.jacobian_fd(chain.fk, th, frame=frame.value))
+        np.testing.assert_allclose(lk.jacobian_fd(chain.fk, th, frame=frame), analytic(th), atol=1e-7)
 
 
 def test_jacobian_fd_validation():
