@@ -1,0 +1,81 @@
+"""Self-checks of poses, Jacobians and screw tables, with the graded problems' feedback.
+
+:func:`check_pose`, :func:`check_jacobian` and :func:`check_screws` judge a function as
+:func:`labkit.grading.check_pose` and its siblings do (the same messages, naming the case
+and the likely mistake), without their rules: practice allows any method. They print
+instead of raising.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from labkit.practice.feedback import function_name, is_blank, is_function, not_right_yet
+
+__all__ = ["check_pose", "check_jacobian", "check_screws", "first_config"]
+
+
+def _grading():
+    """:mod:`labkit.grading`, imported when a check first needs it."""
+    # heavy: labkit.grading loads its checks, problems and runner (~60 ms, 40 modules), which
+    # a notebook that only checks its Lie-group exercises never needs
+    from labkit import grading
+
+    return grading
+
+
+def first_config(configs):
+    """The joint values of the first configuration of ``configs`` (a dict or list), or None."""
+    cfgs = _grading().as_configs(configs)
+    return cfgs[0].theta if cfgs else None
+
+
+def _graded_check(kind: str, fn, configs, reference, tol) -> None:
+    grading = _grading()
+    if not is_function(fn):
+        return
+    try:
+        first = first_config(configs)
+    except Exception:  # noqa: BLE001 - bad configs are reported by the check itself
+        first = None
+    if first is not None and is_blank(fn, np.array(first, dtype=float)):
+        return
+    check = grading.check_pose if kind == "pose" else grading.check_jacobian
+    try:
+        check(fn, configs, reference=reference, tol=tol, rules=grading.NO_RULES)
+    except AssertionError as exc:
+        not_right_yet(str(exc))
+
+
+def check_pose(fn, configs, *, reference, tol: float | None = None) -> None:
+    """Self-check of a forward-kinematics function ``fn(theta) -> (4, 4)`` at ``configs`` (a
+    dict label -> theta in radians, or a list), against ``reference`` (a
+    :class:`~labkit.chain.Chain` or a function ``theta -> (4, 4)``), with the feedback of
+    :func:`labkit.grading.check_pose` and no rules (any method). Prints; never raises."""
+    _graded_check("pose", fn, configs, reference, tol)
+
+
+def check_jacobian(fn, configs, *, reference, tol: float | None = None) -> None:
+    """Self-check of a space-Jacobian function ``fn(theta) -> (6, n)``; as :func:`check_pose`."""
+    _graded_check("jacobian", fn, configs, reference, tol)
+
+
+def check_screws(fn, *args, reference) -> None:
+    """Self-check of ``fn(*args) -> (S_list, M, ...)``: the space screws (6, n) and home pose (4, 4)
+    of ``reference`` (a :class:`~labkit.chain.Chain`), judged joint by joint by
+    :func:`labkit.grading.check_screws`. Prints; never raises."""
+    grading = _grading()
+    if not is_function(fn) or is_blank(fn, *args):
+        return
+
+    def adapted():
+        out = fn(*args)
+        if isinstance(out, tuple) and len(out) >= 2:
+            return out[1], out[0]                 # grading's order is (M, S_list)
+        return out
+
+    adapted.__name__ = function_name(fn)
+    try:
+        grading.check_screws(adapted, reference=reference, rules=grading.NO_RULES)
+    except AssertionError as exc:
+        not_right_yet(str(exc).replace("(M, S_list)", "(S_list, M)"))
