@@ -26,6 +26,9 @@ nothing for hidden configurations, which a release does not contain):
 * for a screw table, the same per entry of ``M`` and ``S_list`` (so the feedback names the
   joint and whether omega or v is off), and a digest of each ``v``'s direction.
 
+The digests themselves are :mod:`labkit.grading.digests`; the kinds of check, the keys of
+the file, :class:`~labkit.grading.kinds.ProblemKind`.
+
 The file holds digests, offsets in ``[0, q)`` and the tolerances: no expected entry in plain
 text. It is not a secret either: anyone can test a guess against a per-entry digest, which
 tells no more than the visible check itself would tell a student who queries it entry by
@@ -41,17 +44,21 @@ data of one assignment from its release notebooks; the course's ``release`` comm
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib
 import json
 import math
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from labkit.grading.digests import DigestAnswer, DigestScrews, EntryDigests, WholeDigest, case_key
+from labkit.grading.kinds import ProblemKind
+from labkit.grading.plans import planning
+from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
+from labkit.grading.rules import python_source
 
 __all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "EntryDigests",
            "WholeDigest", "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR"]
@@ -61,8 +68,7 @@ DATA_DIR = Path(__file__).resolve().with_name("expected_data")
 #: Bin width of the quantisation, in units of the problem's tolerance.
 BIN_FACTOR = 4
 FORMAT = 1
-_HEX = 32  # hex digits kept of each SHA-256 digest (128 bits)
-_KINDS = ("pose", "jacobian", "screws")
+_KINDS = tuple(ProblemKind)
 
 
 # =========================================================================== the answer key, or not
@@ -118,173 +124,6 @@ def load(name: str, data_dir: str | os.PathLike | None = None) -> "ExpectedRefer
     return ExpectedReference(name, title, n, blocks)
 
 
-# =========================================================================== digests
-
-def _digest(salt: bytes, context: str, bins: Sequence[int]) -> str:
-    h = hashlib.sha256(salt)
-    h.update(context.encode())
-    h.update(b"|")
-    h.update(",".join(str(int(b)) for b in bins).encode())
-    return h.hexdigest()[:_HEX]
-
-
-def _bins(y: np.ndarray, offsets: np.ndarray, q: float) -> np.ndarray | None:
-    """Bin numbers of ``y`` (None when not finite or astronomically large)."""
-    with np.errstate(all="ignore"):
-        k = np.floor((np.asarray(y, dtype=float) - offsets) / q)
-    if not np.all(np.isfinite(k)) or np.max(np.abs(k), initial=0) > 1e15:
-        return None
-    return k.astype(np.int64)
-
-
-def case_key(salt: bytes, context: str, theta) -> str:
-    """The salted name of a configuration (``theta`` in rad), so the data holds no angles either."""
-    th = np.asarray(theta, dtype=float).ravel() + 0.0   # -0.0 -> 0.0
-    return _digest(salt, context + "|theta", [round(float(t) * 1e9) for t in th])
-
-
-@dataclass(frozen=True)
-class EntryDigests:
-    """One digest per entry of an expected array (shape ``offsets.shape``)."""
-
-    salt: bytes
-    context: str
-    q: float
-    offsets: np.ndarray
-    digests: tuple[str, ...]
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return self.offsets.shape
-
-    def ok_at(self, index: Sequence[tuple[int, ...]], values) -> np.ndarray:
-        """Whether ``values[k]`` lies in the bin of the expected entry ``index[k]``."""
-        values = np.asarray(values, dtype=float).ravel()
-        flat = [int(np.ravel_multi_index(ix, self.shape)) for ix in index]
-        if values.size != len(flat):
-            raise ValueError(f"{values.size} values for {len(flat)} entries")
-        out = np.zeros(len(flat), dtype=bool)
-        for j, (f, v) in enumerate(zip(flat, values)):
-            k = _bins(np.array([v]), self.offsets.ravel()[f:f + 1], self.q)
-            out[j] = k is not None and _digest(self.salt, f"{self.context}|{f}", [k[0]]) == self.digests[f]
-        return out
-
-    def entries_ok(self, y) -> np.ndarray:
-        """Per entry of ``y`` (of :attr:`shape`): whether it lies in the expected entry's bin."""
-        y = np.asarray(y, dtype=float)
-        if y.shape != self.shape:
-            raise ValueError(f"shape {y.shape} is not the expected {self.shape}")
-        index = [np.unravel_index(f, self.shape) for f in range(y.size)]
-        return self.ok_at(index, y.ravel()).reshape(self.shape)
-
-    @classmethod
-    def make(cls, salt: bytes, context: str, q: float, x: np.ndarray) -> "EntryDigests":
-        x = np.asarray(x, dtype=float)
-        offsets = _offsets(salt, context, q, x)
-        k = _bins(x, offsets, q)
-        digests = tuple(_digest(salt, f"{context}|{f}", [b]) for f, b in enumerate(k.ravel()))
-        return cls(salt, context, q, offsets, digests)
-
-    def to_json(self) -> dict:
-        return {"offsets": self.offsets.tolist(), "digests": list(self.digests)}
-
-    @classmethod
-    def from_json(cls, salt: bytes, context: str, q: float, d: dict) -> "EntryDigests":
-        offsets = np.array(d["offsets"], dtype=float)
-        digests = tuple(str(s) for s in d["digests"])
-        if len(digests) != offsets.size:
-            raise ValueError(f"expected data {context}: {len(digests)} digests for {offsets.size} entries")
-        return cls(salt, context, q, offsets, digests)
-
-
-@dataclass(frozen=True)
-class WholeDigest:
-    """One digest of a whole expected array (a known mistake's result, a direction)."""
-
-    salt: bytes
-    context: str
-    q: float
-    offsets: np.ndarray
-    digest: str
-
-    def matches(self, y) -> bool:
-        y = np.asarray(y, dtype=float)
-        if y.shape != self.offsets.shape:
-            return False
-        k = _bins(y, self.offsets, self.q)
-        return k is not None and _digest(self.salt, self.context, k.ravel()) == self.digest
-
-    @classmethod
-    def make(cls, salt: bytes, context: str, q: float, x: np.ndarray) -> "WholeDigest":
-        x = np.asarray(x, dtype=float)
-        offsets = _offsets(salt, context, q, x)
-        return cls(salt, context, q, offsets, _digest(salt, context, _bins(x, offsets, q).ravel()))
-
-    def to_json(self) -> dict:
-        return {"offsets": self.offsets.tolist(), "digest": self.digest}
-
-    @classmethod
-    def from_json(cls, salt: bytes, context: str, q: float, d: dict) -> "WholeDigest":
-        return cls(salt, context, q, np.array(d["offsets"], dtype=float), str(d["digest"]))
-
-
-def _offsets(salt: bytes, context: str, q: float, x: np.ndarray) -> np.ndarray:
-    """Offsets in ``[0, q)`` that put each ``x`` at ``u q`` inside its bin, ``u`` in ``[1/4, 3/4]``
-    drawn reproducibly from the salt (a rebuild with the same salt gives the same file)."""
-    seed = int.from_bytes(hashlib.sha256(salt + b"|offsets|" + context.encode()).digest()[:8], "little")
-    u = np.random.default_rng(seed).uniform(0.25, 0.75, np.shape(x))
-    return np.mod(np.asarray(x, dtype=float) - u * q, q)
-
-
-# =========================================================================== answers of one case
-
-class DigestAnswer:
-    """The expected result of one case as digests (a student's labkit): per entry, and per
-    known mistake. The same questions as :class:`labkit.grading.problems.ValueAnswer` answers
-    with the reference at hand."""
-
-    value = None
-
-    def __init__(self, entries: EntryDigests, mistakes: list[tuple[str, str, WholeDigest]]):
-        self.entries, self.mistakes = entries, mistakes
-
-    @property
-    def shape(self):
-        return self.entries.shape
-
-    def entries_ok(self, got: np.ndarray) -> np.ndarray:
-        return self.entries.entries_ok(got)
-
-    def explains(self, got: np.ndarray) -> list[str]:
-        return [key for key, _, sig in self.mistakes if sig.matches(got)]
-
-    def advice(self, key: str) -> str:
-        return next(a for k, a, _ in self.mistakes if k == key)
-
-
-class DigestScrews:
-    """A screw table's answer as digests: per entry of ``M`` and ``S_list``, and the direction
-    of each v (the questions of :class:`labkit.grading.problems.ValueScrews`)."""
-
-    def __init__(self, M: EntryDigests, S: EntryDigests, vdir: list[WholeDigest | None]):
-        self.M, self.S, self.vdir = M, S, vdir
-
-    def m_rotation_is(self, R) -> bool:
-        return bool(self.M.ok_at([(r, c) for r in range(3) for c in range(3)], np.asarray(R)).all())
-
-    def m_position_is(self, p) -> bool:
-        return bool(self.M.ok_at([(r, 3) for r in range(3)], p).all())
-
-    def omega_is(self, i: int, w) -> bool:
-        return bool(self.S.ok_at([(r, i) for r in range(3)], w).all())
-
-    def v_is(self, i: int, v) -> bool:
-        return bool(self.S.ok_at([(r, i) for r in range(3, 6)], v).all())
-
-    def v_direction_is(self, i: int, u) -> bool | None:
-        return None if self.vdir[i] is None else self.vdir[i].matches(u)
-
-
 # =========================================================================== a reference without answers
 
 class ExpectedReference:
@@ -300,7 +139,7 @@ class ExpectedReference:
     def kinds(self) -> list[str]:
         return [k for k in _KINDS if self._blocks.get(k)]
 
-    def _block(self, kind: str, tol: float) -> list[dict]:
+    def _block(self, kind: ProblemKind | str, tol: float) -> list[dict]:
         blocks = [b for b in self._blocks.get(kind, []) if math.isclose(float(b["tol"]), tol, rel_tol=1e-9)]
         if not blocks:
             have = sorted({float(b["tol"]) for b in self._blocks.get(kind, [])})
@@ -308,7 +147,7 @@ class ExpectedReference:
                              + (f" (it has tol {', '.join(f'{t:g}' for t in have)})" if have else ""))
         return blocks
 
-    def answer(self, kind: str, theta, tol: float) -> DigestAnswer | None:
+    def answer(self, kind: ProblemKind | str, theta, tol: float) -> DigestAnswer | None:
         """The answer of a ``kind`` check (``"pose"`` / ``"jacobian"``) at ``theta``, or None
         when the data does not hold that configuration (a hidden or changed one)."""
         for b in self._block(kind, tol):
@@ -325,13 +164,13 @@ class ExpectedReference:
             return DigestAnswer(entries, mistakes)
         return None
 
-    def varies(self, kind: str, tol: float) -> bool:
+    def varies(self, kind: ProblemKind | str, tol: float) -> bool:
         """Whether the expected results differ between the stored configurations."""
         return any(b.get("varies", True) for b in self._block(kind, tol))
 
     def screws(self, tol: float) -> DigestScrews:
-        b = self._block("screws", tol)[-1]
-        salt, q, ctx = bytes.fromhex(b["salt"]), float(b["q"]), f"{self.name}|screws"
+        b = self._block(ProblemKind.SCREWS, tol)[-1]
+        salt, q, ctx = bytes.fromhex(b["salt"]), float(b["q"]), f"{self.name}|{ProblemKind.SCREWS}"
         vdir = [None if d is None else WholeDigest.from_json(salt, f"{ctx}|vdir{i}", q, d)
                 for i, d in enumerate(b["vdir"])]
         return DigestScrews(EntryDigests.from_json(salt, ctx + "|M", q, b["M"]),
@@ -348,12 +187,9 @@ def plan_release(nb) -> list:
     (:data:`labkit.grading.plans.planning`). Returns the :class:`~labkit.grading.plans.Planned`
     checks in cell order. ValueError names a cell that fails or draws hidden configurations.
     """
-    from labkit.grading import plans
-    from labkit.grading.rules import python_source
-
     ns: dict = {"__name__": "__main__"}
     out: list = []
-    token = plans.planning.set(out)
+    token = planning.set(out)
     try:
         for cell in nb["cells"]:
             meta = (cell.get("metadata") or {}).get("nbgrader") or {}
@@ -373,11 +209,11 @@ def plan_release(nb) -> list:
                     raise ValueError(f"test cell {gid!r} of the release notebook draws hidden configurations: "
                                      "they belong between ### BEGIN HIDDEN TESTS and ### END HIDDEN TESTS")
     finally:
-        plans.planning.reset(token)
+        planning.reset(token)
     return out
 
 
-def _case_block(salt: bytes, name: str, kind: str, problem, cases) -> dict:
+def _case_block(salt: bytes, name: str, kind: ProblemKind, problem, cases) -> dict:
     """The digests of one named pose/Jacobian check at its visible cases."""
     q = BIN_FACTOR * problem.tol
     ctx = f"{name}|{kind}"
@@ -407,7 +243,7 @@ def _case_block(salt: bytes, name: str, kind: str, problem, cases) -> dict:
 
 def _screws_block(salt: bytes, name: str, problem) -> dict:
     chain, tol = problem.chain, problem.tol
-    q, ctx = BIN_FACTOR * tol, f"{name}|screws"
+    q, ctx = BIN_FACTOR * tol, f"{name}|{ProblemKind.SCREWS}"
     S = np.asarray(chain.S_list, dtype=float)
     vdir = []
     for i in range(S.shape[1]):
@@ -433,9 +269,7 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
     test cell names a reference. A rebuild keeps the file's salt, so an unchanged
     assignment gives the same bytes.
     """
-    import nbformat
-
-    from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
+    import nbformat  # heavy: ~1 s and 250 modules (jsonschema); only a release reads notebooks
 
     if answer_key() is None:
         raise RuntimeError("building expected data needs the answer key (labkit.grading.answers), which "
@@ -469,12 +303,13 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
             name = getattr(problem, "reference_name", None)
             if name is None:
                 continue
-            kind = {PoseProblem: "pose", JacobianProblem: "jacobian", ScrewsProblem: "screws"}.get(type(problem))
+            kind = {PoseProblem: ProblemKind.POSE, JacobianProblem: ProblemKind.JACOBIAN,
+                    ScrewsProblem: ProblemKind.SCREWS}.get(type(problem))
             if kind is None:
                 raise ValueError(f"reference {name!r} is used by a {type(problem).__name__}, which has no "
                                  "expected data")
-            titles[name] = (problem.name if kind != "screws" else problem.chain.name,
-                            problem.n if kind != "screws" else problem.chain.n)
+            titles[name] = (problem.name if kind is not ProblemKind.SCREWS else problem.chain.name,
+                            problem.n if kind is not ProblemKind.SCREWS else problem.chain.n)
             entry = grouped.setdefault((name, kind, problem.tol), [problem, {}])
             for case in planned.cases:
                 entry[1][tuple(np.asarray(case.args[0] if case.args else (), dtype=float).round(12))] = case
@@ -484,7 +319,7 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
         ref = refs.setdefault(name, {"title": titles[name][0], "n": titles[name][1]})
         if kind in ref:
             raise ValueError(f"reference {name!r} is checked as a {kind} with two tolerances; use one")
-        ref[kind] = (_screws_block(salt, name, problem) if kind == "screws"
+        ref[kind] = (_screws_block(salt, name, problem) if kind is ProblemKind.SCREWS
                      else _case_block(salt, name, kind, problem, list(cases.values())))
     if not refs:
         if path.is_file():
