@@ -25,6 +25,7 @@ import numpy as np
 
 from labkit import _checks, gl
 from labkit.chain import Chain, axis_points, joint_angles
+from labkit.models import load_menagerie
 
 gl.ensure_configured()  # before the first ``import mujoco``: it picks the GL backend at import
 import mujoco  # noqa: E402
@@ -191,12 +192,13 @@ class Kinematics:
             mujoco.mj_comPos(self.model, self.data)
         return self.data
 
-    def _frame(self, body, site) -> tuple[str, int]:
+    def _frame(self, body, site) -> tuple[FrameKind, int]:
         if (body is None) == (site is None):
             raise ValueError("give exactly one of body=... or site=...")
+        m = self.model
         if body is not None:
-            return "body", _lookup(self.model, mujoco.mjtObj.mjOBJ_BODY, "body", body, self.model.nbody)
-        return "site", _lookup(self.model, mujoco.mjtObj.mjOBJ_SITE, "site", site, self.model.nsite)
+            return FrameKind.BODY, _lookup(m, mujoco.mjtObj.mjOBJ_BODY, FrameKind.BODY, body, m.nbody)
+        return FrameKind.SITE, _lookup(m, mujoco.mjtObj.mjOBJ_SITE, FrameKind.SITE, site, m.nsite)
 
     def _batch(self, theta, one):
         th = joint_angles(theta, self.n)
@@ -204,10 +206,10 @@ class Kinematics:
             return one(th)
         return np.stack([one(t) for t in th])
 
-    def _pose_now(self, kind: str, idx: int) -> np.ndarray:
+    def _pose_now(self, kind: FrameKind, idx: int) -> np.ndarray:
         d = self.data
         T = np.eye(4)
-        if kind == "body":
+        if kind is FrameKind.BODY:
             T[:3, :3], T[:3, 3] = d.xmat[idx].reshape(3, 3), d.xpos[idx]
         else:
             T[:3, :3], T[:3, 3] = d.site_xmat[idx].reshape(3, 3), d.site_xpos[idx]
@@ -237,7 +239,7 @@ class Kinematics:
         def one(th):
             self.set(th)
             jacp, jacr = np.zeros((3, nv)), np.zeros((3, nv))
-            if kind == "body":
+            if kind is FrameKind.BODY:
                 mujoco.mj_jacBody(self.model, self.data, jacp, jacr, idx)
                 p = self.data.xpos[idx]
             else:
@@ -422,8 +424,6 @@ def chain_to_xml(chain: Chain, **kwargs) -> str:
 
 def _model_from(source, menagerie_name: str):
     if source is None:
-        from labkit.models import load_menagerie
-
         return load_menagerie(menagerie_name)
     if isinstance(source, (str, pathlib.Path)):
         path = pathlib.Path(source)
