@@ -100,8 +100,8 @@ def _kernel():
     """The running ipykernel kernel object, or None outside a kernel."""
     if "IPython" not in sys.modules:  # no kernel without IPython already loaded
         return None
-    try:  # here, not at the top: IPython is loaded only where a kernel runs
-        from IPython import get_ipython
+    try:
+        from IPython import get_ipython  # optional: IPython comes with a kernel; loaded already here
     except ImportError:  # pragma: no cover - IPython half-installed
         return None
     shell = get_ipython()

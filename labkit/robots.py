@@ -16,6 +16,8 @@ import numpy as np
 from labkit import _checks
 from labkit.chain import Chain, joint_angles
 from labkit.lie import rot_x, rot_z
+from labkit.models import load_menagerie, so101_urdf_path
+from labkit.urdf import chain_from_urdf
 
 __all__ = ["three_r", "rrprrr", "rrprrr_jacobian", "so101", "ur5e"]
 
@@ -125,9 +127,6 @@ def so101(exact: bool = False) -> Chain:
     >>> arm.n, arm.ee_name
     (5, 'gripper_link')
     """
-    from labkit.models import so101_urdf_path
-    from labkit.urdf import chain_from_urdf
-
     if not isinstance(exact, bool):
         raise TypeError(f"exact must be True or False, got {exact!r}")
     label = "SO-ARM 101 (URDF, rpy snapped to multiples of pi/2)" if exact else "SO-ARM 101 (URDF)"
@@ -147,8 +146,7 @@ def ur5e() -> Chain:
     >>> arm.M[:3, 3]                                 # the flange at home, in metres
     array([-0.8170, -0.2340,  0.0630])
     """
-    from labkit.models import load_menagerie
-    from labkit.sim import chain_from_model
+    from labkit.sim import chain_from_model  # heavy: labkit.sim imports mujoco, which the other arms never need
 
     return chain_from_model(load_menagerie("universal_robots_ur5e"), ee_site="attachment_site",
                             name="UR5e (MuJoCo Menagerie)")
