@@ -9,7 +9,9 @@ of a notebook variable, checked against the frames the arm's joints move) and
 
 from __future__ import annotations
 
+import ast
 import functools
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -17,6 +19,7 @@ import numpy as np
 import labkit.grading.feedback as fb
 import labkit.lie as lie
 from labkit.grading.problems.base import Mistake
+from labkit.grading.rules import python_source
 
 __all__ = ["FrameReference", "SiteReference", "menagerie_site", "ModelFrame", "model_frame", "stated_frame"]
 
@@ -26,8 +29,9 @@ class FrameReference:
     hinge/slide joints.
 
     ``model``: a compiled ``mujoco.MjModel``; ``frame``: the site's or body's name
-    (a site first, when a site and a body share the name; ``kind="site"`` or ``"body"``
-    decides); ``label``: how messages name the model; ``chosen_by``: the variable that named
+    (a site first, when a site and a body share the name; ``kind``, a
+    :class:`~labkit.sim.FrameKind` or its string ``"site"`` / ``"body"``, decides; the
+    attribute ``kind`` is the one found); ``label``: how messages name the model; ``chosen_by``: the variable that named
     the frame, when a student chose it (messages then say so). Knows the MuJoCo-specific
     mistakes (the site's body instead of the site, the base frame instead of the world,
     joints in reverse order, ...). ValueError when there is no such frame.
@@ -35,23 +39,27 @@ class FrameReference:
 
     def __init__(self, model, frame: str, label: str = "the model", kind: str | None = None,
                  chosen_by: str | None = None):
+        # heavy: mujoco, and labkit.sim which imports it (~0.3 s); only a MuJoCo frame needs
+        # them, not the POE checks of a student's kernel
         import mujoco
-
         from labkit import sim
 
+        FrameKind = sim.FrameKind
         if not isinstance(frame, str):
             raise TypeError(f"frame must be a site or body name (str), got {type(frame).__name__}")
-        if kind not in (None, "site", "body"):
-            raise ValueError(f"kind must be 'site', 'body' or None, got {kind!r}")
+        if kind not in (None, *FrameKind):
+            raise ValueError(f"kind must be {', '.join(repr(k.value) for k in FrameKind)} or None, got {kind!r}")
+        kind = None if kind is None else FrameKind(kind)
         self.kin = sim.Kinematics(model)
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, frame)
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, frame)
-        if kind != "body" and sid >= 0:
-            self.kind, body = "site", int(model.site_bodyid[sid])
-        elif kind != "site" and bid >= 0:
-            self.kind, body = "body", bid
+        if kind is not FrameKind.BODY and sid >= 0:
+            self.kind, body = FrameKind.SITE, int(model.site_bodyid[sid])
+        elif kind is not FrameKind.SITE and bid >= 0:
+            self.kind, body = FrameKind.BODY, bid
         else:
-            self.kin.pose(np.zeros(self.kin.n), **{kind or "site": frame})  # raises, naming the known ones
+            where = {(kind or FrameKind.SITE).value: frame}
+            self.kin.pose(np.zeros(self.kin.n), **where)  # raises, naming the known ones
             raise ValueError(f"{label} has no site or body named {frame!r}")
         self.frame, self.n, self.chosen_by = frame, self.kin.n, chosen_by
         self.name = f"{label} {self.kind} {frame!r} in the MuJoCo world frame"
@@ -61,6 +69,8 @@ class FrameReference:
             root = int(model.body_parentid[root])
         self.base = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, root)
 
+    # Below, self.kind (a FrameKind) is compared with its string and used as its value: the
+    # enum lives in labkit.sim, which this module imports only where a model is loaded.
     @property
     def site(self) -> str | None:
         """The site's name (None for a body frame)."""
@@ -68,12 +78,12 @@ class FrameReference:
 
     def pose(self, theta) -> np.ndarray:
         """``(4, 4)`` world pose of the frame at ``theta`` (``(n,)``, rad / m)."""
-        return self.kin.pose(theta, **{self.kind: self.frame})
+        return self.kin.pose(theta, **{self.kind.value: self.frame})
 
     __call__ = pose
 
     def mistakes(self) -> list[Mistake]:
-        kin, where = self.kin, {self.kind: self.frame}
+        kin, where = self.kin, {self.kind.value: self.frame}
 
         def transposed_R(th):
             T = kin.pose(th, **where)
@@ -113,8 +123,9 @@ def _meshless(model_name: str):
     Meshes only shape the visuals: body frames, joints and sites (all the kinematics) are
     unchanged, and compiling takes ~30 ms instead of ~0.7 s.
     """
+    # heavy: mujoco (~0.3 s) and labkit.models (urllib and the GL set-up, ~30 ms); only a
+    # Menagerie frame needs them
     import mujoco
-
     from labkit import models
 
     if not isinstance(model_name, str):
@@ -168,7 +179,7 @@ class ModelFrame:
 
     @property
     def n(self) -> int:
-        from labkit import sim
+        from labkit import sim  # heavy: imports mujoco (~0.3 s), see FrameReference
 
         return sim.Kinematics(self._model).n
 
@@ -179,8 +190,8 @@ class ModelFrame:
 
     @functools.cached_property
     def _choices(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        # heavy: mujoco and labkit.sim (see FrameReference)
         import mujoco
-
         from labkit import sim
 
         model = self._model
@@ -234,10 +245,6 @@ def stated_frame(sources: Sequence[str], frame_var: str = "P2_FRAME") -> str | N
     """The frame name a notebook states by a literal assignment ``frame_var = "<name>"`` at the
     top level of one of its code cells (the last one wins), read without running anything;
     None when there is none. For a grader that has the cells' text but not the kernel."""
-    import ast
-
-    from labkit.grading.rules import python_source
-
     found = None
     for src in sources:
         try:
@@ -265,7 +272,5 @@ def model_frame(model_name: str, frame_var: str = "P2_FRAME", namespace: dict | 
     notebook, the kernel's namespace (IPython's ``user_ns``), where the student's solution
     cell set it.
     """
-    import sys
-
     ns = namespace if namespace is not None else sys._getframe(1).f_globals
     return ModelFrame(model_name, frame_var, ns.get(frame_var, _UNSET) if isinstance(frame_var, str) else _UNSET)
