@@ -13,8 +13,10 @@ import pytest
 from labkit import grading, robots
 from labkit.grading.answers import six_r
 from labkit.grading import CheckFailed
+from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems import Case, JacobianProblem, PoseProblem, ScrewsProblem
 from labkit.grading.runner import Call, Returned
+from labkit.sim import FrameKind
 
 L = 0.37  # the reference's length: 0.37, 0.74 and 1.11 must never appear in feedback
 OMEGAS = np.array([(0, 0, 1), (0, 1, 0), (-1, 0, 0), (-1, 0, 0), (-1, 0, 0), (0, 1, 0)], dtype=float)
@@ -231,6 +233,18 @@ def test_pose_problem_with_a_site(capsys):
     assert problem.judge("fk_ur5e", cases, [ok_call(site(c.args[0])) for c in cases], 5, 15).ok
     with pytest.raises(ValueError):
         grading.menagerie_site("universal_robots_ur5e", "no_such_site")
+
+
+def test_kinds_are_enums_equal_to_their_strings():
+    assert (PoseProblem.kind, JacobianProblem.kind, ScrewsProblem.kind) == (
+        ProblemKind.POSE, ProblemKind.JACOBIAN, ProblemKind.SCREWS)
+    assert PoseProblem(ARM).kind == "pose"
+    site = grading.menagerie_site("universal_robots_ur5e", "attachment_site")
+    assert site.kind is FrameKind.SITE and site.kind == "site" and site.site == "attachment_site"
+    body = grading.FrameReference(site.kin.model, "wrist_3_link", kind=FrameKind.BODY)
+    assert body.kind is FrameKind.BODY and body.site is None and "body 'wrist_3_link'" in body.name
+    with pytest.raises(ValueError, match="kind must be 'site', 'body' or None, got 'joint'"):
+        grading.FrameReference(site.kin.model, "wrist_3_link", kind="joint")
 
 
 def test_jacobian_problem_with_a_chain_and_a_function():

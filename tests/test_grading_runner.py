@@ -23,7 +23,7 @@ import labkit.chain
 from labkit import grading, robots
 from labkit.chain import fk_space as poe
 from labkit.grading.answers import six_r
-from labkit.grading.runner import MAX_RESULT_SIZE, Call, Returned, run_calls
+from labkit.grading.runner import MAX_RESULT_SIZE, Call, ResultKind, Returned, run_calls
 
 ARM = six_r()
 ZERO = np.zeros(6)
@@ -57,6 +57,16 @@ def test_results_are_plain_data_and_survive_json():
     np.testing.assert_array_equal(roundtrip(calls[2]).returned.array, np.eye(3))
     assert calls[4].returned.detail == "'text'" and calls[4].returned.type_name == "str"
     assert calls[9].exc_type == "ZeroDivisionError"
+
+
+def test_result_kinds_are_an_enum_whose_members_are_their_json_strings():
+    r = Returned("array", "ndarray", np.eye(2), shape=(2, 2))
+    assert r.kind is ResultKind.ARRAY and r.kind == "array"
+    assert json.dumps(r.to_json()).startswith('{"kind": "array"')
+    assert Returned.from_json(r.to_json()).kind is ResultKind.ARRAY
+    assert [k.value for k in ResultKind] == ["none", "array", "complex", "bool", "tuple", "other"]
+    with pytest.raises(ValueError, match=r"kind must be one of 'none', 'array', .* got 'object'"):
+        Returned("object", "object")
 
 
 def test_one_call_per_argument_tuple_and_arrays_are_copied():

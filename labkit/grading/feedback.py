@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import builtins
 
-from labkit.grading.runner import Call
+from labkit.grading.results import Call
 
 #: Failing cases shown in detail in one message (the rest are listed by label).
 MAX_DETAILED = 3

@@ -3,10 +3,11 @@
 Knows nothing about robots: :func:`run_calls` runs ``fn(*args)`` for each argument
 tuple in a child process (Linux ``fork``; a thread elsewhere), with a time limit per
 call and for all calls together, captures what the function prints or warns, and
-describes each result as plain data (:class:`Call`, :class:`Returned`). Those
-descriptions travel as JSON only (:meth:`Call.to_json` / :meth:`Call.from_json`):
-numbers, strings and lists, never objects or pickles, so the process that judges them
-never runs anything the function made.
+describes each result as plain data (:class:`Call`, :class:`Returned`: defined in
+:mod:`labkit.grading.results`, importable from here too). Those descriptions travel as
+JSON only (:meth:`Call.to_json` / :meth:`Call.from_json`): numbers, strings and lists,
+never objects or pickles, so the process that judges them never runs anything the
+function made.
 
 While the function runs, the child also records every call it makes *from its own
 code* into the modules named in ``watch`` (e.g. ``labkit.chain``): how a rule such as
@@ -16,9 +17,9 @@ code* into the modules named in ``watch`` (e.g. ``labkit.chain``): how a rule su
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import json
-import math
 import multiprocessing
 import os
 import signal
@@ -28,197 +29,14 @@ import time
 import traceback
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Returned", "Call", "run_calls", "MAX_RESULT_SIZE"]
+from labkit.grading.results import MAX_RESULT_SIZE, Call, Returned, ResultKind, describe
 
-#: Results with more entries than this are described by their shape only.
-MAX_RESULT_SIZE = 10_000
-#: Items of a returned tuple or list that are described (a pose and a screw list: 2).
-_MAX_ITEMS = 8
+__all__ = ["ResultKind", "Returned", "Call", "run_calls", "MAX_RESULT_SIZE"]
+
 _HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # labkit/
-
-
-# =========================================================================== plain-data results
-
-@dataclass
-class Returned:
-    """What a function returned, as plain data.
-
-    ``kind``: ``"none"``, ``"array"`` (``array`` holds a float64 copy, or None when larger
-    than :data:`MAX_RESULT_SIZE`), ``"complex"``, ``"bool"``, ``"tuple"`` (``items``
-    describe the elements) or ``"other"`` (``detail`` says what it was).
-    """
-
-    kind: str
-    type_name: str
-    array: np.ndarray | None = None
-    items: list["Returned"] = field(default_factory=list)
-    detail: str = ""
-    shape: tuple[int, ...] = ()
-
-    def to_json(self) -> dict:
-        out = {"kind": self.kind, "type_name": self.type_name, "detail": self.detail,
-               "shape": list(self.shape)}
-        if self.array is not None:
-            a = self.array
-            out["array"] = ({"real": a.real.tolist(), "imag": a.imag.tolist()} if np.iscomplexobj(a)
-                            else a.tolist())
-        if self.items:
-            out["items"] = [it.to_json() for it in self.items]
-        return out
-
-    @classmethod
-    def from_json(cls, d) -> "Returned":
-        """Rebuild from :meth:`to_json` output, validating every field (input is untrusted):
-        anything malformed raises ValueError."""
-        return _untrusted(cls._from_json, d)
-
-    @classmethod
-    def _from_json(cls, d) -> "Returned":
-        if not isinstance(d, dict):
-            raise ValueError("a result must be an object")
-        kind = d.get("kind")
-        if kind not in ("none", "array", "complex", "bool", "tuple", "other"):
-            raise ValueError(f"unknown result kind {kind!r}")
-        shape = tuple(int(s) for s in _list(d.get("shape", [])))
-        array = None
-        if "array" in d and kind in ("array", "complex", "bool"):
-            raw = d["array"]
-            if kind == "complex":
-                array = _floats(raw["real"]) + 1j * _floats(raw["imag"])
-            else:
-                array = _floats(raw)
-            if array.size > MAX_RESULT_SIZE or array.shape != shape:
-                raise ValueError("result array does not match its shape")
-        items = [cls._from_json(it) for it in _list(d.get("items", []))[:_MAX_ITEMS]]
-        return cls(kind, _text(d.get("type_name", "?"), 80), array, items, _text(d.get("detail", "")), shape)
-
-
-@dataclass
-class Call:
-    """One call of the function: ``status`` is ``"ok"``, ``"raised"``, ``"timeout"``,
-    ``"skipped"`` (not run after a timeout) or ``"crashed"`` (the child died)."""
-
-    status: str
-    returned: Returned | None = None
-    exc_type: str = ""
-    exc_message: str = ""
-    exc_where: list[str] = field(default_factory=list)   # the function's own frames, innermost last
-    stdout: str = ""
-    warnings: list[str] = field(default_factory=list)
-    seconds: float = 0.0
-    watched: list[str] = field(default_factory=list)     # calls into watched modules, e.g. "labkit.chain.fk_space"
-
-    def to_json(self) -> dict:
-        return {"status": self.status, "returned": self.returned.to_json() if self.returned else None,
-                "exc_type": self.exc_type, "exc_message": self.exc_message, "exc_where": self.exc_where,
-                "stdout": self.stdout, "warnings": self.warnings, "seconds": self.seconds,
-                "watched": self.watched}
-
-    @classmethod
-    def from_json(cls, d) -> "Call":
-        """Rebuild from :meth:`to_json` output, validating every field (input is untrusted):
-        anything malformed raises ValueError."""
-        return _untrusted(cls._from_json, d)
-
-    @classmethod
-    def _from_json(cls, d) -> "Call":
-        if not isinstance(d, dict):
-            raise ValueError("a call must be an object")
-        status = d.get("status")
-        if status not in ("ok", "raised", "timeout", "skipped", "crashed"):
-            raise ValueError(f"unknown call status {status!r}")
-        returned = Returned._from_json(d["returned"]) if d.get("returned") is not None else None
-        if status == "ok" and returned is None:
-            raise ValueError("an ok call must say what it returned")
-        seconds = float(d.get("seconds", 0.0))
-        return cls(status, returned, _text(d.get("exc_type", ""), 80), _text(d.get("exc_message", "")),
-                   [_text(x) for x in _list(d.get("exc_where", []))[:4]], _text(d.get("stdout", ""), 4000),
-                   [_text(x) for x in _list(d.get("warnings", []))[:10]],
-                   seconds if math.isfinite(seconds) else 0.0,
-                   sorted({_text(x, 120) for x in _list(d.get("watched", []))[:20]}))
-
-
-def _untrusted(parse, d):
-    """``parse(d)``, with every way malformed JSON data can fail reported as ValueError
-    (a number too large for a float, a dict where numbers belong, nesting too deep, ...)."""
-    try:
-        return parse(d)
-    except (TypeError, KeyError, IndexError, AttributeError, OverflowError, RecursionError) as exc:
-        raise ValueError(f"malformed result ({type(exc).__name__}: {exc})"[:300]) from None
-
-
-def _list(x) -> list:
-    if not isinstance(x, list):
-        raise ValueError("expected a list")
-    return x
-
-
-def _text(x, limit: int = 500) -> str:
-    if not isinstance(x, str):
-        raise ValueError("expected a string")
-    return x[:limit]
-
-
-def _floats(x) -> np.ndarray:
-    arr = np.array(x, dtype=float)  # nested lists of numbers only: anything else raises
-    return arr
-
-
-def describe(value) -> Returned:
-    """Describe a returned value as plain data (in the process that ran the function)."""
-    tname = type(value).__name__
-    if value is None:
-        return Returned("none", "NoneType")
-    if isinstance(value, (str, bytes, dict, set)):
-        return Returned("other", tname, detail=_short_repr(value))
-    if isinstance(value, (tuple, list)) and len(value) <= _MAX_ITEMS and value and any(
-            isinstance(v, np.ndarray) or (isinstance(v, (list, tuple)) and v and
-                                          isinstance(v[0], (list, tuple, np.ndarray))) for v in value):
-        # A tuple of arrays (e.g. (M, S_list)): each item on its own. A plain list of
-        # numbers or of rows stays one array below.
-        shapes = set()
-        with contextlib.suppress(Exception):
-            shapes = {np.shape(v) for v in value}
-        if len(shapes) != 1 or isinstance(value, tuple):
-            return Returned("tuple", tname, items=[describe(v) for v in value], shape=(len(value),))
-    if isinstance(value, tuple):
-        try:
-            np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            return Returned("other", tname, detail=f"a tuple of {len(value)} items")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            arr = np.array(value)
-    except Exception as exc:  # ragged lists, objects numpy cannot take
-        return Returned("other", tname, detail=f"{_short_repr(value)} (numpy: {exc})")
-    if arr.size > MAX_RESULT_SIZE:
-        return Returned("array", tname, shape=arr.shape, detail=f"dtype {arr.dtype}")
-    if np.iscomplexobj(arr):
-        return Returned("complex", tname, array=arr.astype(complex), shape=arr.shape)
-    if arr.dtype == bool:
-        return Returned("bool", tname, array=arr.astype(float), shape=arr.shape)
-    if not np.issubdtype(arr.dtype, np.number):
-        try:  # e.g. a sympy Matrix of numbers: object dtype, but the values are fine
-            arr = arr.astype(float)
-        except (TypeError, ValueError):
-            return Returned("other", tname, detail=_short_repr(value))
-    # A plain float64 copy: whatever ndarray subclass or __array__ trick made it, only
-    # the numbers leave this function.
-    return Returned("array", tname, array=np.array(arr, dtype=float, subok=False), shape=arr.shape)
-
-
-def _short_repr(value, limit: int = 120) -> str:
-    try:
-        r = repr(value)
-    except Exception:
-        r = f"<{type(value).__name__}>"
-    r = " ".join(str(r).split())
-    return r if len(r) <= limit else r[:limit - 3] + "..."
 
 
 # =========================================================================== running
@@ -242,8 +60,6 @@ _PROCESS_EVENTS = {"os.fork", "os.forkpty", "os.posix_spawn", "os.spawn", "os.ex
 
 def _module_path(name: str) -> str | None:
     """Where module ``name`` is installed (its file, or its folder for a package), or None."""
-    import importlib.util
-
     try:
         spec = importlib.util.find_spec(name)
     except (ImportError, ValueError):
@@ -330,7 +146,7 @@ def _one_call(fn, args: tuple, watcher: "_Watcher | None") -> Call:
             try:
                 call = Call("ok", returned=describe(value))
             except BaseException as exc:  # a result whose methods raise
-                call = Call("ok", returned=Returned("other", "?", detail=f"could not be read ({exc!r})"))
+                call = Call("ok", returned=Returned(ResultKind.OTHER, "?", detail=f"could not be read ({exc!r})"))
     call.seconds = time.perf_counter() - start
     call.stdout = out.getvalue()[-4000:]
     call.warnings = [f"{w.category.__name__}: {w.message}" for w in caught[:10]]
@@ -351,6 +167,7 @@ def _child(fn, arg_list, conn, budget: float, watch, hide=()) -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.alarm(int(budget) + 10)  # an orphaned endless loop must not keep a core busy
     with contextlib.suppress(Exception):
+        # optional: some Python builds lack _ctypes; the child then just outlives a killed parent
         import ctypes
 
         ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: die with the parent

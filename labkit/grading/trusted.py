@@ -32,8 +32,8 @@ import nbformat
 from labkit.grading import configs as _configs
 from labkit.grading.checks import Planned, decide, planning
 from labkit.grading.problems import Verdict
+from labkit.grading.results import Call, Returned
 from labkit.grading.rules import SyntaxProblem, python_source, syntax_errors, violations
-from labkit.grading.runner import Call, Returned
 
 __all__ = ["Plan", "PlanError", "plan_notebook", "plan_file", "judge_notebook", "read_results",
            "is_test_cell", "cell_roles", "SETUP_TAG"]

@@ -18,7 +18,7 @@ labkit, see :mod:`labkit.grading.expected`), any function ``theta -> array`` (no
 known), or a frame of a MuJoCo model (:class:`FrameReference`, e.g. :func:`menagerie_site`,
 or :func:`model_frame` for a frame the student names).
 
-A problem judges plain data (:class:`~labkit.grading.runner.Call` records), so the same
+A problem judges plain data (:class:`~labkit.grading.results.Call` records), so the same
 code decides in a student's notebook and in the trusted grader. What the feedback says:
 the configuration (visible ones only), the wrong entries, joints or columns, the likely
 cause, the size of the error where the reference is at hand — never an expected value.

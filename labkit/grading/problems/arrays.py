@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 import labkit.grading.feedback as fb
+from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems.base import _MATCH_TOL, _MAX_ENTRIES, Case, Mistake, Problem, Verdict, _is_expected
-from labkit.grading.runner import Call, Returned
+from labkit.grading.results import Call, ResultKind, Returned
 
 __all__ = ["ValueAnswer", "ArrayProblem"]
 
@@ -76,13 +77,15 @@ class ArrayProblem(Problem):
     """``fn(theta)`` returns an array compared entrywise with the reference within ``tol``.
 
     ``reference``: a function ``theta -> array`` or an
-    :class:`~labkit.grading.expected.ExpectedReference` (then ``kind`` says which of its
-    checks, ``"pose"`` or ``"jacobian"``). ``mistakes``: a function returning the known
+    :class:`~labkit.grading.expected.ExpectedReference` (then ``kind``, a
+    :class:`~labkit.grading.kinds.ProblemKind`, says which of its checks: ``POSE`` or
+    ``JACOBIAN``). ``mistakes``: a function returning the known
     :class:`Mistake` list (with a function reference only).
     """
 
     letter = "A"
-    kind = ""
+    #: Which of an ExpectedReference's checks this is; '' for an array the expected data does not hold.
+    kind: ProblemKind | str = ""
 
     def __init__(self, reference, n: int | None, tol: float, name: str,
                  mistakes: Callable[[], list[Mistake]] | None = None):
@@ -224,7 +227,7 @@ class ArrayProblem(Problem):
             r = c.returned
             what = (self.hidden_words(c) or
                     ("returned a wrong result" + self.hidden_detail(o) if o.got is not None else
-                     "returned None" if r is not None and r.kind == "none" else
+                     "returned None" if r is not None and r.kind == ResultKind.NONE else
                      f"did not return a finite {self.letter} of the right shape"))
             counts[what] = counts.get(what, 0) + 1
         return "\n".join(f"    {k} of them: {what}" for what, k in counts.items())

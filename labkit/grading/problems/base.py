@@ -20,7 +20,7 @@ import numpy as np
 
 import labkit.grading.feedback as fb
 from labkit.grading.configs import as_configs
-from labkit.grading.runner import Call, Returned
+from labkit.grading.results import Call, ResultKind, Returned
 
 __all__ = ["Case", "Mistake", "Verdict", "Finding", "Problem", "POSE_TOL", "JACOBIAN_TOL"]
 
@@ -98,7 +98,7 @@ class Problem(abc.ABC):
     * :meth:`cases` — the calls to make: one :class:`Case` per test, whose ``args`` are the
       function's positional arguments (numpy float arrays, so that the trusted grader can
       hand them to the sandboxed kernel as plain numbers: angles, a target pose, a point);
-    * :meth:`judge` — the :class:`Verdict` from the plain :class:`~labkit.grading.runner.Call`
+    * :meth:`judge` — the :class:`Verdict` from the plain :class:`~labkit.grading.results.Call`
       records (what each call returned or raised), never from the live function, so the
       same code decides in the student's kernel and in the trusted grader.
 
@@ -173,19 +173,19 @@ class Problem(abc.ABC):
         complex or boolean array, another shape, NaN) in words naming ``name`` and
         :attr:`what`. ``echo``: the message may name the submission's own types."""
         r = returned
-        if r.kind == "none":
+        if r.kind == ResultKind.NONE:
             return None, f"{name} returned None. Did you forget `return` at the end of the function?"
-        if r.kind in ("other", "tuple"):
+        if r.kind in (ResultKind.OTHER, ResultKind.TUPLE):
             tname = r.type_name if echo else _safe_type(r.type_name)
-            detail = (r.detail if echo else "") or (f"{len(r.items)} items" if r.kind == "tuple" else "")
+            detail = (r.detail if echo else "") or (f"{len(r.items)} items" if r.kind == ResultKind.TUPLE else "")
             return None, (f"{name} returned a {tname}{f' ({detail})' if detail else ''}; expected a numpy "
                           f"array of shape {shape} ({self.what}).")
-        if r.kind == "complex":
+        if r.kind == ResultKind.COMPLEX:
             imag = float(np.max(np.abs(r.array.imag))) if r.array is not None and r.array.size else 0.0
             return None, (f"{name} returned a complex array (largest imaginary part {imag:.3g}); expected real "
                           f"numbers. A complex result usually comes from np.linalg.eig or a complex constant "
                           f"(1j); compute with real arithmetic.")
-        if r.kind == "bool":
+        if r.kind == ResultKind.BOOL:
             return None, f"{name} returned an array of booleans; expected floating-point numbers."
         if r.array is None:
             return None, f"{name} returned an array of shape {r.shape}; expected {shape} ({self.what})."

@@ -16,6 +16,7 @@ import numpy as np
 import labkit.grading.feedback as fb
 import labkit.lie as lie
 from labkit.chain import Chain
+from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems.arrays import ArrayProblem
 from labkit.grading.problems.base import JACOBIAN_TOL, POSE_TOL, Verdict, _is_expected
 from labkit.grading.problems.frames import FrameReference, ModelFrame
@@ -35,7 +36,7 @@ class PoseProblem(ArrayProblem):
 
     what = "a homogeneous transform"
     letter = "T"
-    kind = "pose"
+    kind = ProblemKind.POSE
 
     def __init__(self, reference, tol: float = POSE_TOL):
         #: The frame reference (MuJoCo), if any; and, for a frame the student names, the
@@ -179,7 +180,7 @@ class JacobianProblem(ArrayProblem):
 
     what = "the space Jacobian, one column per joint"
     letter = "J"
-    kind = "jacobian"
+    kind = ProblemKind.JACOBIAN
 
     def __init__(self, reference, tol: float = JACOBIAN_TOL):
         if isinstance(reference, Chain):

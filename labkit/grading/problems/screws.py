@@ -13,8 +13,9 @@ import numpy as np
 
 import labkit.grading.feedback as fb
 from labkit.chain import Chain
+from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems.base import POSE_TOL, Case, Problem, Verdict, _is_expected, _safe_type
-from labkit.grading.runner import Returned
+from labkit.grading.results import ResultKind, Returned
 
 __all__ = ["ValueScrews", "ScrewsProblem"]
 
@@ -58,6 +59,7 @@ class ScrewsProblem(Problem):
     """
 
     what = "the home pose M (4x4) and the screws S_list (6xn, one column per joint)"
+    kind = ProblemKind.SCREWS
 
     def __init__(self, reference, tol: float = POSE_TOL):
         if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and tol > 0):
@@ -85,12 +87,12 @@ class ScrewsProblem(Problem):
         if problem:
             return Verdict(False, problem, [False])
         r = call.returned
-        if r.kind != "tuple" or len(r.items) != 2:
+        if r.kind != ResultKind.TUPLE or len(r.items) != 2:
             what = r.type_name if echo else _safe_type(r.type_name)
-            got = "None" if r.kind == "none" else f"a {what}" + (f" of shape {r.shape}" if r.shape else "")
+            got = "None" if r.kind == ResultKind.NONE else f"a {what}" + (f" of shape {r.shape}" if r.shape else "")
             return Verdict(False, f"{name} must return two things, (M, S_list), but it returned {got}. "
                                   f"End it with `return M, S_list`.", [False])
-        M, S = (it.array if it.kind == "array" else None for it in r.items)
+        M, S = (it.array if it.kind == ResultKind.ARRAY else None for it in r.items)
         if M is not None and S is not None and M.shape == (6, n) and S.shape == (4, 4):
             return Verdict(False, f"{name} returns (S_list, M); return them as (M, S_list), in that order.",
                            [False])
@@ -176,6 +178,6 @@ class ScrewsProblem(Problem):
 
 
 def _what(r: Returned, echo: bool = True) -> str:
-    if r.kind == "array":
+    if r.kind == ResultKind.ARRAY:
         return f"an array of shape {r.shape}"
-    return "None" if r.kind == "none" else f"a {r.type_name if echo else _safe_type(r.type_name)}"
+    return "None" if r.kind == ResultKind.NONE else f"a {r.type_name if echo else _safe_type(r.type_name)}"
