@@ -26,11 +26,12 @@ from typing import Any
 import numpy as np
 
 from labkit import mode
+from labkit.grading import expected
 from labkit.grading import feedback as fb
 from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProblem, Problem, ScrewsProblem,
                                      Verdict)
-from labkit.grading.rules import READY_MADE, Rules, violations
 from labkit.grading.plans import Planned, planning
+from labkit.grading.rules import READY_MADE, Rules, violations
 from labkit.grading.runner import Call, run_calls
 
 __all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "decide",
@@ -67,7 +68,7 @@ _INFRASTRUCTURE = re.compile(r"\blabkit\.grading\.harvest\b|\blabkit\.notebook\.
 
 def _shell():
     try:
-        from IPython import get_ipython
+        from IPython import get_ipython  # optional and heavy (~0.2 s): only a notebook kernel has a shell
     except ImportError:  # pragma: no cover
         return None
     return get_ipython()
@@ -267,8 +268,6 @@ def _named(make, reference, tol):
     :func:`labkit.grading.expected.resolve` (and the name kept on the problem)."""
     name = None
     if isinstance(reference, str):
-        from labkit.grading import expected
-
         name, reference = reference, expected.resolve(reference)
     problem = make(reference) if tol is None else make(reference, tol)
     problem.reference_name = name

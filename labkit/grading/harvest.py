@@ -43,7 +43,7 @@ def _course_object(value) -> bool:
 
 def run(spec_json: str) -> None:
     """Harvest the results of every planned check (``spec_json``: the grader's plan); prints nothing."""
-    from IPython import get_ipython
+    from IPython import get_ipython  # heavy (~0.2 s): loaded in the kernel this runs in, not for OUT_ENV
 
     spec = json.loads(spec_json)
     ns = get_ipython().user_ns

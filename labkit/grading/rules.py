@@ -22,6 +22,8 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
+from labkit import lab_info
+
 __all__ = ["Rules", "READY_MADE", "NO_RULES", "violations", "python_source", "syntax_errors", "SyntaxProblem"]
 
 
@@ -41,8 +43,6 @@ def _lab_ready_made() -> frozenset[str]:
     """The lab's own ready-made answers (``[grading] ready_made`` of its ``lab.toml``: the
     robot constructors of the graded arms); none where no lab file is found (a student's
     kernel on Colab), where the modules they live in are watched all the same."""
-    from labkit import lab_info
-
     try:
         return frozenset(lab_info.current().ready_made)
     except (lab_info.LabNotFoundError, ValueError):
@@ -88,6 +88,7 @@ _CAPTURE_LINE = re.compile(r"^[\w\s-]*$")
 def python_source(cell_source: str) -> str:
     """A code cell as plain Python (IPython magics and ``!`` shell lines turned into calls)."""
     try:
+        # optional and heavy (~75 ms): the trusted planner and the expected data read cells without a kernel
         from IPython.core.inputtransformer2 import TransformerManager
     except ImportError:  # pragma: no cover - IPython is a dependency of the notebook extra
         return cell_source

@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 import nbformat
 
 from labkit.grading import configs as _configs
-from labkit.grading.checks import Planned, decide, planning
+from labkit.grading.checks import decide
+from labkit.grading.plans import Planned, planning
 from labkit.grading.problems import Verdict
 from labkit.grading.results import Call, Returned
 from labkit.grading.rules import SyntaxProblem, python_source, syntax_errors, violations
