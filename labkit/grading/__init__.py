@@ -21,10 +21,12 @@ outside the student's process (see :mod:`labkit.grading.nbgrader` for the nbgrad
 The package, by concern:
 
 * :mod:`~labkit.grading.runner` — run any function on any arguments in a forked child under
-  time limits; results as plain JSON data. Knows nothing about robots.
+  time limits. Knows nothing about robots.
+* :mod:`~labkit.grading.results` — what a call gave (:class:`~labkit.grading.results.Call`,
+  :class:`~labkit.grading.results.Returned` and its ``ResultKind``) as plain JSON data.
 * :mod:`~labkit.grading.sandbox` — bubblewrap: no network, read-only system, limits.
-* :mod:`~labkit.grading.problems` — one object per kind of problem (pose, Jacobian, screws):
-  reference, shape, comparison, known mistakes.
+* :mod:`~labkit.grading.problems` — one object per kind of problem (pose, Jacobian, screws;
+  :class:`~labkit.grading.kinds.ProblemKind`): reference, shape, comparison, known mistakes.
 * :mod:`~labkit.grading.feedback` — the advice texts, each written once.
 * :mod:`~labkit.grading.rules` — forbidden calls, found by reading the source.
 * :mod:`~labkit.grading.configs` — public and hidden (secret-derived) configurations.
