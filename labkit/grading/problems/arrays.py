@@ -19,10 +19,16 @@ import numpy as np
 
 import labkit.grading.feedback as fb
 from labkit.grading.kinds import ProblemKind
-from labkit.grading.problems.base import _MATCH_TOL, _MAX_ENTRIES, Case, Mistake, Problem, Verdict, _is_expected
+from labkit.grading.problems.base import Case, Mistake, Problem, Verdict, _is_expected
 from labkit.grading.results import Call, ResultKind, Returned
 
 __all__ = ["ValueAnswer", "ArrayProblem"]
+
+#: Wrong entries listed by name in one message.
+_MAX_ENTRIES = 8
+#: A known mistake "explains" a result when the result is this close to the mistaken value
+#: (with the reference at hand; expected data uses the bins of the problem's tolerance).
+_MATCH_TOL = 1e-5
 
 
 class ValueAnswer:

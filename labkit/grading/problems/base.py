@@ -29,11 +29,6 @@ __all__ = ["Case", "Mistake", "Verdict", "Finding", "Problem", "POSE_TOL", "JACO
 POSE_TOL = 1e-6
 #: Jacobian checks pass when every entry is within this (omega rows: 1; v rows: m).
 JACOBIAN_TOL = 1e-6
-#: Wrong entries listed by name in one message.
-_MAX_ENTRIES = 8
-#: A known mistake "explains" a result when the result is this close to the mistaken value
-#: (with the reference at hand; expected data uses the bins of the problem's tolerance).
-_MATCH_TOL = 1e-5
 
 
 def _is_expected(reference) -> bool:
