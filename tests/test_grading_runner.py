@@ -23,7 +23,7 @@ import labkit.chain
 from labkit import grading, robots
 from labkit.chain import fk_space as poe
 from labkit.grading.answers import six_r
-from labkit.grading.runner import MAX_RESULT_SIZE, Call, ResultKind, Returned, run_calls
+from labkit.grading.runner import MAX_RESULT_SIZE, Call, CallStatus, ResultKind, Returned, run_calls
 
 ARM = six_r()
 ZERO = np.zeros(6)
@@ -67,6 +67,18 @@ def test_result_kinds_are_an_enum_whose_members_are_their_json_strings():
     assert [k.value for k in ResultKind] == ["none", "array", "complex", "bool", "tuple", "other"]
     with pytest.raises(ValueError, match=r"kind must be one of 'none', 'array', .* got 'object'"):
         Returned("object", "object")
+
+
+def test_call_statuses_are_an_enum_that_travels_as_plain_strings():
+    calls = run_calls(lambda th: th, [(ZERO,)], timeout=10)
+    assert calls[0].status is CallStatus.OK and calls[0].status == "ok"
+    assert json.dumps(calls[0].to_json()).startswith('{"status": "ok"')
+    assert roundtrip(Call("timeout")).status is CallStatus.TIMEOUT
+    assert [s.value for s in CallStatus] == ["ok", "raised", "timeout", "skipped", "crashed"]
+    with pytest.raises(ValueError, match=r"status must be one of 'ok', 'raised', .* got 'finished'"):
+        Call("finished")
+    with pytest.raises(ValueError, match="unknown call status 'finished'"):
+        Call.from_json({"status": "finished"})
 
 
 def test_one_call_per_argument_tuple_and_arrays_are_copied():

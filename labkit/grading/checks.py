@@ -32,7 +32,8 @@ from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProb
                                      Verdict)
 from labkit.grading.plans import Planned, planning
 from labkit.grading.rules import READY_MADE, Rules, violations
-from labkit.grading.runner import Call, run_calls
+from labkit.grading.results import Call, CallStatus
+from labkit.grading.runner import run_calls
 
 __all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "decide",
            "Planned", "CALL_TIMEOUT", "CHECK_BUDGET", "find_function", "course_cell"]
@@ -248,7 +249,7 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
         calls = run_calls(func, [c.args for c in cases], timeout=timeout, budget=budget,
                           watch=rules.modules)
         for case, call in zip(cases, calls):
-            if call.status == "timeout":
+            if call.status is CallStatus.TIMEOUT:
                 try:
                     _HUNG[func] = case.text
                 except TypeError:

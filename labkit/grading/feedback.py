@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import builtins
 
-from labkit.grading.results import Call
+from labkit.grading.results import Call, CallStatus
 
 #: Failing cases shown in detail in one message (the rest are listed by label).
 MAX_DETAILED = 3
@@ -113,7 +113,7 @@ def call_problem(call: Call, name: str, timeout: float, budget: float, echo: boo
     ``echo``: quote what the function produced (its exception's message and lines). Off, only
     the exception's type is named, and only when it is one of Python's own.
     """
-    if call.status == "raised":
+    if call.status is CallStatus.RAISED:
         if call.exc_type == "NotImplementedError" and not call.exc_message:
             return (f"{name} is not written yet: it raises NotImplementedError. Replace "
                     f"`raise NotImplementedError()` with your code.")
@@ -124,16 +124,16 @@ def call_problem(call: Call, name: str, timeout: float, budget: float, echo: boo
         where = "".join(f"\n      {ln}" for ln in call.exc_where)
         msg = f": {call.exc_message}" if call.exc_message else ""
         return f"{name} raised {call.exc_type}{msg}{where}"
-    if call.status == "timeout":
+    if call.status is CallStatus.TIMEOUT:
         if call.exc_message == "budget":
             return (f"{name} was stopped: all its calls together took more than {budget:g} s. One call "
                     f"should take milliseconds; do slow set-up (e.g. loading a model) once, outside "
                     f"the function.")
         return (f"{name} did not return within {timeout:g} s and was stopped. Look for a loop that "
                 f"never ends (e.g. `while i < 6:` without `i += 1`) or a very slow step.")
-    if call.status == "crashed":
+    if call.status is CallStatus.CRASHED:
         return f"{name} crashed: {call.exc_message}." if echo else f"{name} crashed (its process died)."
-    if call.status == "skipped":
+    if call.status is CallStatus.SKIPPED:
         return f"{name} was not run on this one (it timed out before)."
     return ""
 

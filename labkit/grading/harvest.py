@@ -26,7 +26,8 @@ import types
 import numpy as np
 
 from labkit.grading.checks import _HUNG
-from labkit.grading.runner import Call, run_calls
+from labkit.grading.results import Call, CallStatus
+from labkit.grading.runner import run_calls
 
 OUT_ENV = "LABKIT_GRADING_OUT"
 
@@ -71,7 +72,7 @@ def _harvest(ns: dict, chk: dict) -> dict:
     except TypeError:
         hung = None
     if hung is not None:  # it already hung in this kernel: do not wait for it again
-        calls = [Call("timeout", exc_message="call")] + [Call("skipped") for _ in args[1:]]
+        calls = [Call(CallStatus.TIMEOUT, exc_message="call")] + [Call(CallStatus.SKIPPED) for _ in args[1:]]
     else:
         calls = run_calls(fn, args, timeout=chk["timeout"], budget=chk["budget"], watch=chk["watch"])
     out = {"function": chk["function"], "missing": False, "calls": [c.to_json() for c in calls]}

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ResultKind", "Returned", "Call", "describe", "MAX_RESULT_SIZE"]
+__all__ = ["ResultKind", "CallStatus", "Returned", "Call", "describe", "MAX_RESULT_SIZE"]
 
 #: Results with more entries than this are described by their shape only.
 MAX_RESULT_SIZE = 10_000
@@ -44,8 +44,24 @@ class ResultKind(enum.StrEnum):
     OTHER = "other"
 
 
+class CallStatus(enum.StrEnum):
+    """How one call of the function ended (:attr:`Call.status`); a member equals its value.
+
+    ``OK``: it returned (:attr:`Call.returned` describes the value). ``RAISED``: it raised.
+    ``TIMEOUT``: it did not return within its time limit. ``SKIPPED``: not run, after a
+    time-out of an earlier call. ``CRASHED``: its process died.
+    """
+
+    OK = "ok"
+    RAISED = "raised"
+    TIMEOUT = "timeout"
+    SKIPPED = "skipped"
+    CRASHED = "crashed"
+
+
 #: The kinds' values (``"none"`` in ResultKind raises TypeError before Python 3.12).
 _KINDS = tuple(k.value for k in ResultKind)
+_STATUSES = tuple(s.value for s in CallStatus)
 #: Kinds whose description carries the numbers (``Returned.array``).
 _NUMERIC = (ResultKind.ARRAY, ResultKind.COMPLEX, ResultKind.BOOL)
 
@@ -112,10 +128,10 @@ class Returned:
 
 @dataclass
 class Call:
-    """One call of the function: ``status`` is ``"ok"``, ``"raised"``, ``"timeout"``,
-    ``"skipped"`` (not run after a timeout) or ``"crashed"`` (the child died)."""
+    """One call of the function: how it ended (``status``, a :class:`CallStatus` or its
+    value) and what it returned, raised, printed and called."""
 
-    status: str
+    status: CallStatus
     returned: Returned | None = None
     exc_type: str = ""
     exc_message: str = ""
@@ -126,10 +142,15 @@ class Call:
     watched: list[str] = field(default_factory=list)     # calls into watched modules, e.g. "labkit.chain.fk_space"
 
     def to_json(self) -> dict:
-        return {"status": self.status, "returned": self.returned.to_json() if self.returned else None,
+        return {"status": str(self.status), "returned": self.returned.to_json() if self.returned else None,
                 "exc_type": self.exc_type, "exc_message": self.exc_message, "exc_where": self.exc_where,
                 "stdout": self.stdout, "warnings": self.warnings, "seconds": self.seconds,
                 "watched": self.watched}
+
+    def __post_init__(self):
+        if self.status not in _STATUSES:
+            raise ValueError(f"status must be one of {', '.join(map(repr, _STATUSES))}, got {self.status!r}")
+        self.status = CallStatus(self.status)
 
     @classmethod
     def from_json(cls, d) -> "Call":
@@ -142,10 +163,10 @@ class Call:
         if not isinstance(d, dict):
             raise ValueError("a call must be an object")
         status = d.get("status")
-        if status not in ("ok", "raised", "timeout", "skipped", "crashed"):
+        if status not in _STATUSES:
             raise ValueError(f"unknown call status {status!r}")
         returned = Returned._from_json(d["returned"]) if d.get("returned") is not None else None
-        if status == "ok" and returned is None:
+        if status == CallStatus.OK and returned is None:
             raise ValueError("an ok call must say what it returned")
         seconds = float(d.get("seconds", 0.0))
         return cls(status, returned, _text(d.get("exc_type", ""), 80), _text(d.get("exc_message", "")),

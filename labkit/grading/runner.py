@@ -32,9 +32,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from labkit.grading.results import MAX_RESULT_SIZE, Call, Returned, ResultKind, describe
+from labkit.grading.results import MAX_RESULT_SIZE, Call, CallStatus, Returned, ResultKind, describe
 
-__all__ = ["ResultKind", "Returned", "Call", "run_calls", "MAX_RESULT_SIZE"]
+__all__ = ["ResultKind", "CallStatus", "Returned", "Call", "run_calls", "MAX_RESULT_SIZE"]
 
 _HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # labkit/
 
@@ -138,15 +138,15 @@ def _one_call(fn, args: tuple, watcher: "_Watcher | None") -> Call:
         except BaseException as exc:  # SystemExit and KeyboardInterrupt too: report, never leak
             if watcher:
                 watcher.stop()
-            call = Call("raised", exc_type=type(exc).__name__, exc_message=_safe_str(exc)[:500],
+            call = Call(CallStatus.RAISED, exc_type=type(exc).__name__, exc_message=_safe_str(exc)[:500],
                         exc_where=_own_frames(exc.__traceback__))
         else:
             if watcher:
                 watcher.stop()
             try:
-                call = Call("ok", returned=describe(value))
+                call = Call(CallStatus.OK, returned=describe(value))
             except BaseException as exc:  # a result whose methods raise
-                call = Call("ok", returned=Returned(ResultKind.OTHER, "?", detail=f"could not be read ({exc!r})"))
+                call = Call(CallStatus.OK, returned=Returned(ResultKind.OTHER, "?", detail=f"could not be read ({exc!r})"))
     call.seconds = time.perf_counter() - start
     call.stdout = out.getvalue()[-4000:]
     call.warnings = [f"{w.category.__name__}: {w.message}" for w in caught[:10]]
@@ -233,10 +233,10 @@ def _run_forked(fn, arg_list, timeout: float, budget: float, watch, hide=()) -> 
     if len(calls) < len(arg_list):
         elapsed = time.monotonic() - last
         if reason == "eof":
-            calls.append(Call("crashed", exc_message=_exit_text(proc.exitcode), seconds=elapsed))
+            calls.append(Call(CallStatus.CRASHED, exc_message=_exit_text(proc.exitcode), seconds=elapsed))
         else:
-            calls.append(Call("timeout", exc_message=reason, seconds=elapsed))
-        calls += [Call("skipped") for _ in range(len(arg_list) - len(calls))]
+            calls.append(Call(CallStatus.TIMEOUT, exc_message=reason, seconds=elapsed))
+        calls += [Call(CallStatus.SKIPPED) for _ in range(len(arg_list) - len(calls))]
     return calls
 
 
@@ -263,10 +263,10 @@ def _run_threaded(fn, arg_list, timeout: float, budget: float, watch) -> list[Ca
         t.start()
         t.join(max(0.0, min(timeout, start + budget - time.monotonic())))
         if not box:
-            calls.append(Call("timeout", seconds=timeout, exc_message="call"))
+            calls.append(Call(CallStatus.TIMEOUT, seconds=timeout, exc_message="call"))
             break
         calls.append(box[0])
-    calls += [Call("skipped") for _ in range(len(arg_list) - len(calls))]
+    calls += [Call(CallStatus.SKIPPED) for _ in range(len(arg_list) - len(calls))]
     return calls
 
 

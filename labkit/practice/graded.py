@@ -30,7 +30,7 @@ def first_config(configs):
     return cfgs[0].theta if cfgs else None
 
 
-def _graded_check(kind: str, fn, configs, reference, tol) -> None:
+def _graded_check(check_name: str, fn, configs, reference, tol) -> None:
     grading = _grading()
     if not is_function(fn):
         return
@@ -40,7 +40,7 @@ def _graded_check(kind: str, fn, configs, reference, tol) -> None:
         first = None
     if first is not None and is_blank(fn, np.array(first, dtype=float)):
         return
-    check = grading.check_pose if kind == "pose" else grading.check_jacobian
+    check = getattr(grading, check_name)  # the graded check of the same name
     try:
         check(fn, configs, reference=reference, tol=tol, rules=grading.NO_RULES)
     except AssertionError as exc:
@@ -52,12 +52,12 @@ def check_pose(fn, configs, *, reference, tol: float | None = None) -> None:
     dict label -> theta in radians, or a list), against ``reference`` (a
     :class:`~labkit.chain.Chain` or a function ``theta -> (4, 4)``), with the feedback of
     :func:`labkit.grading.check_pose` and no rules (any method). Prints; never raises."""
-    _graded_check("pose", fn, configs, reference, tol)
+    _graded_check("check_pose", fn, configs, reference, tol)
 
 
 def check_jacobian(fn, configs, *, reference, tol: float | None = None) -> None:
     """Self-check of a space-Jacobian function ``fn(theta) -> (6, n)``; as :func:`check_pose`."""
-    _graded_check("jacobian", fn, configs, reference, tol)
+    _graded_check("check_jacobian", fn, configs, reference, tol)
 
 
 def check_screws(fn, *args, reference) -> None:

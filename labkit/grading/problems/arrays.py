@@ -20,7 +20,7 @@ import numpy as np
 import labkit.grading.feedback as fb
 from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems.base import Case, Mistake, Problem, Verdict, _is_expected
-from labkit.grading.results import Call, ResultKind, Returned
+from labkit.grading.results import Call, CallStatus, ResultKind, Returned
 
 __all__ = ["ValueAnswer", "ArrayProblem"]
 
@@ -138,7 +138,7 @@ class ArrayProblem(Problem):
         for case, call in zip(cases, calls):
             o = _Outcome(case, call, self.answer(case))
             o.problem = fb.call_problem(call, name, timeout, budget, echo=echo and not case.hidden)
-            if call.status == "ok":
+            if call.status is CallStatus.OK:
                 o.got, o.problem = self._result(call.returned, name, shape, echo)
                 if o.got is not None and o.answer is not None:
                     o.mask = np.asarray(o.answer.entries_ok(o.got), dtype=bool)
@@ -192,8 +192,8 @@ class ArrayProblem(Problem):
             lines += ["Or: " + a for a in advice[1:]]
         lines.append("")
         visible = [o for o in wrong if not o.case.hidden]
-        ran = [o for o in visible if o.call.status != "skipped"]
-        skipped = [o for o in visible if o.call.status == "skipped"]
+        ran = [o for o in visible if o.call.status is not CallStatus.SKIPPED]
+        skipped = [o for o in visible if o.call.status is CallStatus.SKIPPED]
         problems = {o.problem for o in ran}
         if len(ran) > 1 and len(problems) == 1 and "" not in problems:
             # The same thing went wrong everywhere (not written, None, wrong shape...): say it once.

@@ -20,7 +20,7 @@ import numpy as np
 
 import labkit.grading.feedback as fb
 from labkit.grading.configs import as_configs
-from labkit.grading.results import Call, ResultKind, Returned
+from labkit.grading.results import Call, CallStatus, ResultKind, Returned
 
 __all__ = ["Case", "Mistake", "Verdict", "Finding", "Problem", "POSE_TOL", "JACOBIAN_TOL"]
 
@@ -205,12 +205,13 @@ class Problem(abc.ABC):
     @staticmethod
     def hidden_words(call: Call) -> str:
         """What went wrong in a call at a hidden case, in fixed words ('' when it returned)."""
-        if call.status == "raised":
+        if call.status is CallStatus.RAISED:
             return ("is not written yet (raises NotImplementedError)"
                     if call.exc_type == "NotImplementedError" and not call.exc_message
                     else f"raised {_safe_type(call.exc_type)}")
-        return {"timeout": "did not return within the time limit", "crashed": "crashed (its process died)",
-                "skipped": "was not run (after a time-out)"}.get(call.status, "")
+        return {CallStatus.TIMEOUT: "did not return within the time limit",
+                CallStatus.CRASHED: "crashed (its process died)",
+                CallStatus.SKIPPED: "was not run (after a time-out)"}.get(call.status, "")
 
     def verdict(self, name: str, findings: Sequence[Finding], advice: Sequence[str] = (), footer: str = "",
                 echo: bool = False) -> Verdict:

@@ -41,8 +41,8 @@ class FrameReference:
                  chosen_by: str | None = None):
         # heavy: mujoco, and labkit.sim which imports it (~0.3 s); only a MuJoCo frame needs
         # them, not the POE checks of a student's kernel
+        from labkit import sim  # first: it sets up OpenGL before mujoco is imported
         import mujoco
-        from labkit import sim
 
         FrameKind = sim.FrameKind
         if not isinstance(frame, str):
@@ -125,8 +125,8 @@ def _meshless(model_name: str):
     """
     # heavy: mujoco (~0.3 s) and labkit.models (urllib and the GL set-up, ~30 ms); only a
     # Menagerie frame needs them
+    from labkit import models  # first: it sets up OpenGL before mujoco is imported
     import mujoco
-    from labkit import models
 
     if not isinstance(model_name, str):
         raise TypeError(f"model_name must be a Menagerie model's name (str), got {type(model_name).__name__}")
@@ -191,8 +191,8 @@ class ModelFrame:
     @functools.cached_property
     def _choices(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
         # heavy: mujoco and labkit.sim (see FrameReference)
+        from labkit import sim  # first: it sets up OpenGL before mujoco is imported
         import mujoco
-        from labkit import sim
 
         model = self._model
         kin = sim.Kinematics(model)
