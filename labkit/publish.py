@@ -48,7 +48,7 @@ __all__ = ["export", "leaks", "INSTRUCTOR_ONLY", "STUDENT_TESTS", "notebook_tabl
 #: answer key; also the course's modules from before ``labkit/course/`` and this exporter.
 INSTRUCTOR_ONLY = (
     "labkit/course/",
-    "labkit/grading/trusted.py", "labkit/grading/nbgrader.py", "labkit/grading/sandbox.py",
+    "labkit/grading/trusted.py", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
     "labkit/grading/secret.py", "labkit/grading/harvest.py", "labkit/grading/answers.py",
     "labkit/grading/pages.py", "labkit/grading/page_templates/",
     "labkit/course.py", "labkit/gradebook.py", "labkit/lms.py", "labkit/roster.py",

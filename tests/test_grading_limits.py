@@ -293,7 +293,7 @@ def test_a_flood_of_tracebacks_is_cut(tmp_path):
 
 @needs_bwrap
 def test_without_a_cgroup_it_warns_or_refuses(tmp_path, monkeypatch, caplog):
-    monkeypatch.setattr(sandbox, "cgroup_support", lambda: (None, "no cgroup in this test"))
+    monkeypatch.setattr(sandbox.cgroups, "cgroup_support", lambda: (None, "no cgroup in this test"))
     with pytest.raises(RuntimeError, match="per process only.*no cgroup in this test.*require_sandbox_limits"):
         execute(tmp_path, ["1 + 1"], require_sandbox_limits=True)
     nb, report, _ = execute(tmp_path, ["print(6 * 7)"])

@@ -1,37 +1,17 @@
-"""Run a command in a bubblewrap sandbox: no network, a read-only view of the system, limits.
+"""Limits of a whole sandbox, all its processes together: one cgroup per sandbox.
 
-This module knows nothing about robots, notebooks or grading: it turns a command line
-into one that runs under `bubblewrap <https://github.com/containers/bubblewrap>`_
-(``bwrap``, Debian/Ubuntu package ``bubblewrap``) with
-
-* new user, PID, IPC, UTS, cgroup and **network** namespaces (no network at all),
-* a file system made of read-only binds of what the command needs (the system's
-  ``/usr`` and libraries, the Python installation, a few named folders) plus writable
-  scratch folders given by the caller; nothing else of the host is visible,
-* a cleared environment (only the variables the caller passes),
-* size-limited in-memory folders (``/tmp``, the home folder, ``/dev/shm``),
-* per-process limits set with ``prlimit`` (util-linux): address space, CPU seconds,
-  file size, and, as root without a cgroup, the number of processes,
-* when the caller is root: the command runs as the unprivileged user ``nobody``
-  (``setpriv``), so it cannot write even a file that happens to be mounted.
-
-Limits of the **whole** sandbox (all its processes together: memory including its
-in-memory files, number of processes) need a cgroup: :class:`Cgroup` makes one per
-sandbox, with ``systemd-run --scope`` where systemd runs (``--user`` for an ordinary
-user: no set-up on a cgroup v2 system with systemd's default delegation), else directly
-in a writable cgroup v2 or v1 hierarchy (root). :func:`cgroup_support` says which one
-works here and, if none, why (:func:`limits_warning`). :func:`make_scratch` makes the
-folder a sandbox shares with its caller, size-limited where it can be.
-
-Use :func:`find` to learn whether a sandbox can be had here; it returns None and
-:data:`INSTALL_HINT` says what to install. Docker and Podman are not used: they
-need a daemon or images that a teaching machine rarely has, and bubblewrap is a
-single small package.
+:class:`Cgroup` makes one per sandbox, with ``systemd-run --scope`` where systemd runs
+(``--user`` for an ordinary user: no set-up on a cgroup v2 system with systemd's default
+delegation), else directly in a writable cgroup v2 or v1 hierarchy (root); its memory limit
+counts the sandbox's in-memory files too. :func:`cgroup_support` says which way works here
+and, if none, why; :func:`limits_warning` turns that into advice for the instructor.
+:func:`mounts` reads this process's mount table (also used to place scratch folders).
 """
 
 from __future__ import annotations
 
 import functools
+import inspect
 import itertools
 import json
 import os
@@ -39,228 +19,19 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Limits", "Sandbox", "find", "INSTALL_HINT", "SandboxError", "Cgroup", "cgroup_support",
-           "limits_warning", "make_scratch", "Scratch"]
+from labkit.grading.sandbox.limits import Limits
 
-INSTALL_HINT = ("bubblewrap is needed to grade submissions in isolation: "
-                "`sudo apt-get install bubblewrap` (Debian/Ubuntu), `sudo dnf install bubblewrap` "
-                "(Fedora). Where it cannot be installed, pass --no-sandbox to grade without "
-                "isolation (grades are then not protected against hostile submissions).")
-
-#: System folders bound read-only (those that exist). /etc is not bound whole: only the
-#: files a Python process and its libraries read, never passwords or keys.
-_SYSTEM_DIRS = ("/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32", "/opt/conda")
-_ETC_FILES = ("ld.so.cache", "ld.so.conf", "ld.so.conf.d", "passwd", "group", "nsswitch.conf",
-              "localtime", "fonts", "mime.types", "alternatives", "matplotlibrc")
-NOBODY = 65534
-
-
-class SandboxError(RuntimeError):
-    """The sandbox cannot be set up as asked (missing tool, a bind that would expose a secret)."""
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Resource limits of one sandbox.
-
-    Per process (``prlimit``, always applied): ``memory_mb``: address space (RLIMIT_AS,
-    MiB; an allocation beyond it raises ``MemoryError``); ``cpu_seconds``: CPU time
-    (RLIMIT_CPU, s); ``file_mb``: largest file it may write (RLIMIT_FSIZE, MiB).
-
-    Whole sandbox, all its processes together (a :class:`Cgroup`, where one can be had):
-    ``sandbox_memory_mb``: resident memory plus the sandbox's in-memory files (MiB; beyond
-    it the kernel's OOM killer ends a process of the sandbox, never one outside it);
-    ``processes``: number of processes and threads. Without a cgroup, as root, it is
-    RLIMIT_NPROC of the ``nobody`` user instead (which all sandboxes running at once share).
-
-    In-memory folders: ``tmp_mb``: size of each of ``/tmp``, the home folder and
-    ``/dev/shm`` (MiB; writing more fails with "No space left on device").
-    """
-
-    memory_mb: int = 4096
-    cpu_seconds: int = 600
-    file_mb: int = 64
-    processes: int = 256
-    tmp_mb: int = 256
-    sandbox_memory_mb: int = 2048
-
-    def __post_init__(self):
-        for name in ("memory_mb", "cpu_seconds", "file_mb", "processes", "tmp_mb", "sandbox_memory_mb"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value > 0):
-                raise ValueError(f"Limits.{name} must be a positive int, got {value!r}")
-
-
-@dataclass(frozen=True)
-class Sandbox:
-    """A bubblewrap sandbox description; :meth:`wrap` turns a command into a sandboxed one.
-
-    ``readable``: host folders or files visible read-only at the same path;
-    ``writable``: host folders visible read-write at the same path (scratch);
-    ``hidden``: host paths that must stay invisible — a readable bind that contains one
-    of them is refused with :class:`SandboxError` (so a course folder can never be
-    exposed by accident); ``env``: the whole environment of the command.
-    """
-
-    bwrap: str
-    readable: tuple[str, ...] = ()
-    writable: tuple[str, ...] = ()
-    hidden: tuple[str, ...] = ()
-    env: tuple[tuple[str, str], ...] = ()
-    limits: Limits = field(default_factory=Limits)
-    home: str = "/home/grader"
-
-    def wrap(self, cmd: list[str], cwd: str | None = None, cgroup: "Cgroup | None" = None) -> list[str]:
-        """``cmd`` as a bubblewrap command line (run it with any working directory).
-
-        With ``cgroup``, the whole sandbox runs in that cgroup (its limits hold for all the
-        sandbox's processes together); without, only the per-process limits hold, and, as
-        root, RLIMIT_NPROC of ``nobody`` bounds the processes (of all sandboxes at once: with
-        a cgroup it is not set, so that one submission's processes never count against another's).
-        """
-        if not cmd:
-            raise ValueError("cmd must name a program")
-        as_root = os.geteuid() == 0
-        args = [self.bwrap, "--die-with-parent", "--new-session", "--unshare-pid", "--unshare-ipc",
-                "--unshare-net", "--unshare-uts", "--unshare-cgroup-try", "--cap-drop", "ALL"]
-        if as_root:
-            # No user namespace (it would map only uid 0): setpriv needs these two to become
-            # the host's nobody, and drops them again.
-            args += ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]
-        else:
-            args += ["--unshare-user"]
-        for d in _SYSTEM_DIRS:
-            if os.path.lexists(d):
-                if os.path.islink(d):
-                    args += ["--symlink", os.readlink(d), d]
-                else:
-                    args += ["--ro-bind", d, d]
-        # /etc itself would otherwise be made 0700 by bubblewrap, unreadable to nobody.
-        args += ["--perms", "0755", "--dir", "/etc"]
-        for name in _ETC_FILES:
-            p = os.path.join("/etc", name)
-            if os.path.exists(p):
-                args += ["--ro-bind", p, p]
-        # The in-memory folders first: binds below them (a scratch folder under /tmp) go on top.
-        tmp_bytes = str(self.limits.tmp_mb * 1024 * 1024)
-        args += ["--proc", "/proc", "--dev", "/dev",
-                 "--perms", "1777", "--size", tmp_bytes, "--tmpfs", "/dev/shm",
-                 "--perms", "1777", "--size", tmp_bytes, "--tmpfs", "/tmp",
-                 "--perms", "1777", "--size", tmp_bytes, "--tmpfs", self.home]
-        binds: list[tuple[str, str]] = [("--ro-bind", os.path.realpath(p)) for p in (*_python_paths(), *self.readable)
-                                        if self._visible(p)]
-        binds += [("--bind", os.path.realpath(p)) for p in self.writable]
-        # Parent folders that bubblewrap would create itself get mode 0700 under some umasks,
-        # which would lock out the unprivileged user: create them 0755 first.
-        made: set[str] = {"/", "/tmp", self.home}
-        for _, p in binds:
-            parents = [str(a) for a in reversed(Path(p).parents) if str(a) not in made]
-            for a in parents:
-                if not any(a == d or a.startswith(d + "/") for d in _SYSTEM_DIRS):
-                    args += ["--perms", "0755", "--dir", a]
-                made.add(a)
-        for kind, p in binds:
-            args += [kind, p, p]
-        args.append("--clearenv")
-        env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": self.home, "LANG": "C.UTF-8",
-               "TMPDIR": "/tmp", "PYTHONNOUSERSITE": "1", "MPLCONFIGDIR": f"{self.home}/.matplotlib"}
-        env.update(dict(self.env))
-        for k, v in env.items():
-            args += ["--setenv", k, v]
-        if cwd is not None:
-            args += ["--chdir", os.path.realpath(cwd)]
-        lim = self.limits
-        limit_args = [f"--as={lim.memory_mb * 1024 * 1024}", f"--cpu={lim.cpu_seconds}",
-                      f"--fsize={lim.file_mb * 1024 * 1024}", "--core=0"]
-        args.append("--")
-        if as_root:
-            # Become nobody first (so RLIMIT_NPROC applies: the kernel never enforces it on
-            # root), then set the limits, then run the command.
-            args += ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups",
-                     "--inh-caps=-all", "--bounding-set=-all", "--"]
-            if cgroup is None:
-                limit_args.append(f"--nproc={lim.processes}")
-        args += ["prlimit", *limit_args, "--", *cmd]
-        return args if cgroup is None else cgroup.prefix() + args
-
-    def _visible(self, path: str) -> bool:
-        """Whether ``path`` exists; refuses a bind that would show a ``hidden`` path."""
-        real = os.path.realpath(path)
-        if not os.path.exists(real):
-            return False
-        for secret in self.hidden:
-            s = os.path.realpath(secret)
-            if s == real or s.startswith(real.rstrip("/") + "/"):
-                raise SandboxError(f"the sandbox would expose {s} through the read-only bind of {real}; "
-                                   f"keep the course folder outside {real}")
-        return True
-
-
-@functools.lru_cache(maxsize=1)
-def _python_paths() -> tuple[str, ...]:
-    """The folders this Python installation needs: its prefixes and the interpreter's home."""
-    paths = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix,
-                                           sys.base_exec_prefix, os.path.dirname(os.path.realpath(sys.executable)))
-             if p and os.path.isdir(p)}
-    paths -= {"/", "/usr"}
-    # A folder inside another one is bound with it.
-    return tuple(sorted(p for p in paths if not any(p.startswith(q + "/") for q in paths)))
-
-
-@functools.lru_cache(maxsize=1)
-def _works(bwrap: str) -> str:
-    """'' when a trivial sandboxed command runs, else the error bubblewrap printed."""
-    probe = Sandbox(bwrap, limits=Limits(memory_mb=512, cpu_seconds=5))
-    try:
-        done = subprocess.run(probe.wrap(["true"]), capture_output=True, text=True, timeout=20)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return str(exc)
-    return "" if done.returncode == 0 else (done.stderr.strip() or f"exit code {done.returncode}")
-
-
-def find() -> str | None:
-    """Path of a working ``bwrap`` (one that can create the namespaces here), else None."""
-    bwrap = shutil.which("bwrap")
-    if bwrap is None or not sys.platform.startswith("linux"):
-        return None
-    return bwrap if not _works(bwrap) else None
-
-
-def why_not() -> str:
-    """A sentence saying why :func:`find` found nothing, with what to install."""
-    bwrap = shutil.which("bwrap")
-    if not sys.platform.startswith("linux"):
-        return f"sandboxed grading needs Linux (this is {sys.platform}). " + INSTALL_HINT
-    if bwrap is None:
-        return INSTALL_HINT
-    return (f"{bwrap} is installed but cannot create a sandbox here ({_works(bwrap)}); "
-            "unprivileged user namespaces may be disabled (sysctl kernel.unprivileged_userns_clone=1). "
-            + INSTALL_HINT)
-
-
-def model_paths() -> list[str]:
-    """Folders where labkit finds robot models (local roots and download caches) that exist."""
-    home = Path.home()
-    candidates = [os.environ.get("MENAGERIE_ROOT"), os.environ.get("LABKIT_SO_ARM100_ROOT"),
-                  os.environ.get("MENAGERIE_CACHE_DIR") or str(home / ".cache" / "mujoco_menagerie"),
-                  os.environ.get("LABKIT_CACHE_DIR") or str(home / ".cache" / "labkit")]
-    return [c for c in candidates if c and os.path.isdir(c)]
-
-
-# --------------------------------------------------------------------------- whole-sandbox limits
+__all__ = ["Cgroup", "cgroup_support", "limits_warning", "mounts"]
 
 #: Joins the cgroup.procs files named before ``--``, then runs the rest: the sandbox starts inside.
 _JOIN = 'while [ "$1" != -- ]; do echo $$ > "$1" || exit 125; shift; done; shift; exec "$@"'
-_UNLIMITED = 1 << 62
 _names = itertools.count()
 
 
-def _mounts() -> list:
+def mounts() -> list:
     """``(mount point, file system type, super options)`` of this process's mounts."""
     out = []
     try:
@@ -291,7 +62,7 @@ def _own_cgroups() -> dict:
 
 def _hierarchy(ctrl: str):
     """Mount point of the cgroup hierarchy of ``ctrl`` ("" for cgroup v2), or None."""
-    for point, fstype, opts in _mounts():
+    for point, fstype, opts in mounts():
         if (ctrl == "" and fstype == "cgroup2") or (ctrl and fstype == "cgroup" and ctrl in opts.split(",")):
             return point
     return None
@@ -321,9 +92,8 @@ def _own_limits() -> dict:
 
 
 def _probe_code() -> str:
-    import inspect
-
-    return ("import json\nfrom pathlib import Path\n" + inspect.getsource(_mounts) + inspect.getsource(_own_cgroups)
+    """A script that prints :func:`_own_limits` of the process it runs in, as JSON."""
+    return ("import json\nfrom pathlib import Path\n" + inspect.getsource(mounts) + inspect.getsource(_own_cgroups)
             + inspect.getsource(_hierarchy) + inspect.getsource(_own_limits) + "print(json.dumps(_own_limits()))\n")
 
 
@@ -352,7 +122,8 @@ class Cgroup:
     """One cgroup holding a whole sandbox: memory and process limits for all its processes together.
 
     Make one with :meth:`create` (None where :func:`cgroup_support` finds no way here), pass it
-    to :meth:`Sandbox.wrap`, read :meth:`stats` when the sandbox has ended, then :meth:`close`.
+    to :meth:`~labkit.grading.sandbox.bwrap.Sandbox.wrap`, read :meth:`stats` when the sandbox
+    has ended, then :meth:`close`.
     ``kind`` is ``"systemd"`` / ``"systemd --user"`` (a transient scope made by
     ``systemd-run``), ``"cgroup v2"`` or ``"cgroup v1"`` (a folder made directly; root).
     Memory counts resident memory, the page cache the sandbox fills and its in-memory files;
@@ -616,63 +387,3 @@ def limits_warning() -> str | None:
             "memory and pids (else: `sudo systemctl edit user@.service`, add "
             "[Service] Delegate=memory pids, and log in again). Until then the folder a sandbox shares "
             "with the grader is on disk, where only each file's size is limited.")
-
-
-# --------------------------------------------------------------------------- shared scratch folder
-
-@dataclass
-class Scratch:
-    """A scratch folder shared by the grader and a sandbox (bound writable into it).
-
-    ``kind``: ``"tmpfs"``: a size-limited tmpfs of its own (root; writing past ``size_mb``
-    fails with "No space left on device"); ``"memory"``: a folder on a tmpfs, so what the
-    sandbox writes there counts in its cgroup's memory limit; ``"disk"``: an ordinary
-    folder, bounded only by the per-file limit.
-    """
-
-    path: str
-    kind: str
-    size_mb: int | None = None
-
-    def close(self) -> None:
-        """Remove the folder (and unmount its tmpfs)."""
-        if self.kind == "tmpfs":
-            done = subprocess.run(["umount", self.path], capture_output=True)
-            if done.returncode != 0:
-                subprocess.run(["umount", "-l", self.path], capture_output=True)
-        shutil.rmtree(self.path, ignore_errors=True)
-
-
-def _fs_type(path: str) -> str:
-    """File system type of the mount that holds ``path``."""
-    real, best = os.path.realpath(path), ("", "")
-    for point, fstype, _ in _mounts():
-        if (real == point or real.startswith(point.rstrip("/") + "/")) and len(point) >= len(best[0]):
-            best = (point, fstype)
-    return best[1]
-
-
-def make_scratch(size_mb: int, prefix: str = "labkit-grade-", in_memory: bool | None = None) -> Scratch:
-    """A new scratch folder (mode 0700) of at most ``size_mb`` MiB where that can be had.
-
-    As root: a tmpfs of ``size_mb`` mounted on a new folder. Otherwise, with ``in_memory``
-    (default: when :func:`cgroup_support` finds a way, so that the sandbox's cgroup memory
-    limit bounds the folder): a folder in ``$XDG_RUNTIME_DIR`` or ``/dev/shm`` (tmpfs). Else a
-    folder in the system's temporary folder, bounded only by the sandbox's per-file limit.
-    """
-    if not (isinstance(size_mb, int) and size_mb > 0):
-        raise ValueError(f"size_mb must be a positive int, got {size_mb!r}")
-    if in_memory is None:
-        in_memory = cgroup_support()[0] is not None
-    if os.geteuid() == 0 and shutil.which("mount"):
-        path = tempfile.mkdtemp(prefix=prefix)
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_mb}m,mode=0700,nosuid,nodev",
-                               "labkit-scratch", path], capture_output=True)
-        if done.returncode == 0:
-            return Scratch(path, "tmpfs", size_mb)
-        os.rmdir(path)
-    if in_memory:
-        for base in (os.environ.get("XDG_RUNTIME_DIR"), "/dev/shm"):
-            if base and os.path.isdir(base) and os.access(base, os.W_OK) and _fs_type(base) == "tmpfs":
-                return Scratch(tempfile.mkdtemp(prefix=prefix, dir=base), "memory")
-    return Scratch(tempfile.mkdtemp(prefix=prefix), "disk")
