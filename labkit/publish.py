@@ -50,7 +50,7 @@ INSTRUCTOR_ONLY = (
     "labkit/course/",
     "labkit/grading/trusted.py", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
     "labkit/grading/secret.py", "labkit/grading/harvest.py", "labkit/grading/answers.py",
-    "labkit/grading/pages.py", "labkit/grading/page_templates/",
+    "labkit/grading/pages.py", "labkit/grading/sanitize.py", "labkit/grading/page_templates/",
     "labkit/course.py", "labkit/gradebook.py", "labkit/lms.py", "labkit/roster.py",
     "labkit/publish.py",
 )

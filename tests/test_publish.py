@@ -50,8 +50,8 @@ def test_export_holds_no_solution_hidden_test_or_course_file(tree):
 
 
 def test_instructor_only_matches_the_agreed_list():
-    agreed = {"labkit/course/", *(f"labkit/grading/{m}.py" for m in
-                                  ("trusted", "nbgrader", "sandbox", "secret", "harvest", "answers", "pages"))}
+    agreed = {"labkit/course/", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
+              *(f"labkit/grading/{m}.py" for m in ("trusted", "secret", "harvest", "answers", "pages", "sanitize"))}
     assert agreed <= set(publish.INSTRUCTOR_ONLY)
 
 

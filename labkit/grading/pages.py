@@ -9,18 +9,12 @@ student controls completely -- so each of the three must show it as inert conten
 
 Two layers, both set up by :func:`configure` through nbgrader's and nbconvert's own settings:
 
-1. **The data is cleaned** (:class:`SanitizeSubmission`, an nbconvert preprocessor). It runs
-   last in ``nbgrader autograde`` (so the autograded ``.ipynb`` holds no active content, for
-   JupyterLab too) and again in every HTML export of nbgrader (feedback and formgrader), so a
-   notebook autograded before, or edited since, is cleaned where it is shown. Per output MIME
-   type: ``text/plain``, ``text/latex``, ``application/json`` and base64 PNG/JPEG/GIF are kept;
-   ``text/html`` is passed through an allowlist sanitizer; ``text/markdown`` is rendered and
-   sanitized when it holds raw HTML; everything else (``application/javascript``, widget views,
-   ``image/svg+xml``, unknown types) is dropped, with a ``text/plain`` note when nothing
-   textual is left. Markdown cells are treated like ``text/markdown``; raw cells are sanitized
-   as HTML; attachments keep only raster images; output metadata keeps only image sizes;
-   execution counts, stream names, cell ids and tags are checked, the notebook's saved widget
-   state is removed.
+1. **The data is cleaned** (:class:`SanitizeSubmission`, an nbconvert preprocessor running
+   the sanitizer of :mod:`labkit.grading.sanitize`, which says what is kept of each output
+   type and cell). It runs last in ``nbgrader autograde`` (so the autograded ``.ipynb`` holds
+   no active content, for JupyterLab too) and again in every HTML export of nbgrader (feedback
+   and formgrader), so a notebook autograded before, or edited since, is cleaned where it is
+   shown.
 2. **The pages are strict**: every HTML page nbgrader writes from a notebook (feedback and
    formgrader) renders markdown and HTML through the same sanitizer (the ``markdown2html`` and
    ``clean_html`` filters and nbconvert's ``sanitize_html``), and carries a
@@ -33,365 +27,38 @@ Two layers, both set up by :func:`configure` through nbgrader's and nbconvert's 
    before nbconvert's through ``HTMLExporter.extra_template_basedirs``); the templates
    themselves are nbgrader's, unchanged.
 
-The sanitizer is nbconvert's own: ``turbohtml.clean``, which nbconvert uses for its
-``SanitizeHTML`` preprocessor and ``clean_html`` filter. Using it keeps one HTML parser for the
-data and for the pages (no parser differential between the two layers) and adds no dependency;
-it parses into a WHATWG tree, filters against an allowlist and serializes once, with a
-non-configurable baseline (no ``<script>``, no ``on*`` attribute, no ``javascript:`` URL).
-``bleach`` is end of life; ``nh3`` would add a second parser next to nbconvert's.
-
-What is kept for the course's own outputs: PNG figures (``image/png`` and ``data:image/png``
-``<img>``), videos (``<video>``/``<source>`` with ``data:video/mp4`` URIs, as
-:mod:`mediapy` writes them), tables, formatted text, and math (MathJax typesets ``$...$``
-text in the pages; it is loaded with its ``Safe`` extension).
+The sanitizer's functions (:func:`clean_html`, :func:`safe_markdown`, :func:`clean_output`,
+:func:`clean_cell`, :func:`clean_notebook`) are importable from here too.
 """
 
 from __future__ import annotations
 
 import base64
-import binascii
-import contextvars
 import hashlib
 import html
-import json
 import re
 from functools import lru_cache
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from nbconvert.preprocessors import Preprocessor
-from nbformat import NotebookNode
-from nbformat.v4 import new_output
+from jinja2 import pass_context
+from markupsafe import Markup
+from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor, Preprocessor
 from traitlets import Bool
 from traitlets.config import LoggingConfigurable
-try:  # nbconvert's own sanitizer (a dependency of nbconvert 7.18)
-    from turbohtml.clean import OnDisallowed, Policy, Sanitizer
-except ImportError as exc:  # pragma: no cover (an older nbconvert)
-    raise ImportError("labkit.grading.pages needs nbconvert's HTML sanitizer turbohtml: "
-                      "pip install 'nbconvert>=7.18' (or 'turbohtml>=1.16')") from exc
+
+from labkit.grading.sanitize import (RASTER, TEXTUAL, clean_cell, clean_html, clean_notebook, clean_output,
+                                     render_markdown, safe_markdown)
 
 __all__ = ["configure", "SanitizeSubmission", "SafeMarkdown2HTML", "PageHead", "clean_html",
            "safe_markdown", "clean_output", "clean_cell", "clean_notebook", "content_security_policy",
-           "MATHJAX_URL", "TEMPLATE_DIR"]
+           "MATHJAX_URL", "TEMPLATE_DIR", "RASTER", "TEXTUAL"]
 
 #: Folder holding ``base/mathjax.html.j2``, the head macro that writes the page policy.
 TEMPLATE_DIR = Path(__file__).resolve().parent / "page_templates"
 #: MathJax 2.7.7 from cdnjs with its Safe extension (nbconvert's default loads ``latest.js``,
 #: which fetches another version's folder, outside what the page policy allows).
 MATHJAX_URL = "https://cdnjs.cloudflare.com/ajax/libs/mathjax/2.7.7/MathJax.js?config=TeX-AMS_CHTML-full,Safe"
-
-#: Output MIME types shown as they are (text is escaped by every reader; images are base64).
-RASTER = ("image/png", "image/jpeg", "image/gif")
-TEXTUAL = ("text/plain", "text/latex", "application/json")
-
-# --------------------------------------------------------------------------- the sanitizer
-
-_TAGS = frozenset("""a abbr b bdi bdo blockquote br caption cite code col colgroup dd del details dfn div dl dt
-    em figcaption figure h1 h2 h3 h4 h5 h6 hr i img ins kbd li mark ol p pre q rp rt ruby s samp small source
-    span strong sub summary sup table tbody td tfoot th thead time tr u ul var video wbr""".split())
-_ATTRIBUTES = {
-    "*": frozenset({"class", "id", "title", "style", "lang", "dir", "align"}),
-    "a": frozenset({"href", "name", "rel"}),  # rel: always set to noopener noreferrer nofollow
-    "img": frozenset({"src", "alt", "width", "height"}),
-    "video": frozenset({"controls", "width", "height", "loop", "autoplay", "muted", "playsinline", "preload"}),
-    "source": frozenset({"src", "type"}),
-    "td": frozenset({"colspan", "rowspan"}),
-    "th": frozenset({"colspan", "rowspan", "scope"}),
-    "col": frozenset({"span"}),
-    "colgroup": frozenset({"span"}),
-    "ol": frozenset({"start", "type", "reversed"}),
-    "details": frozenset({"open"}),
-    "table": frozenset({"border"}),
-    "time": frozenset({"datetime"}),
-}
-# Layout and colour only: nothing that positions an element over the page (no position,
-# z-index, transform) and no property that loads a URL.
-_CSS = frozenset("""color background-color font-weight font-style font-size font-family text-align
-    text-decoration vertical-align white-space padding padding-left padding-right padding-top padding-bottom
-    margin margin-left margin-right margin-top margin-bottom border border-collapse border-spacing border-color
-    border-style border-width width height max-width max-height min-width min-height object-fit line-height""".split())
-_DATA_SRC = {
-    "img": re.compile(r"data:image/(png|jpeg|gif);base64,[A-Za-z0-9+/=\s]*\Z", re.I),
-    "source": re.compile(r"data:video/(mp4|webm|ogg);base64,[A-Za-z0-9+/=\s]*\Z", re.I),
-    "video": re.compile(r"data:video/(mp4|webm|ogg);base64,[A-Za-z0-9+/=\s]*\Z", re.I),
-}
-_LINK = re.compile(r"(https?:|mailto:|#|[^:/?#]*([/?#]|\Z))", re.I)  # web, mail, fragment or relative
-_ID_PREFIX = "user-content-"
-#: Attributes the last :func:`clean_html` call dropped on top of the sanitizer's own report.
-_DROPPED: contextvars.ContextVar[list | None] = contextvars.ContextVar("labkit_pages_dropped", default=None)
-
-
-def _attribute(tag: str, name: str, value: str):
-    """Second look at each attribute the allowlist kept: media only as ``data:`` URIs of the
-    listed types, links only to the web, mail or a fragment, fragments matching the prefixed ids."""
-    keep = value
-    if name == "src":
-        pattern = _DATA_SRC.get(tag)
-        keep = value if pattern is not None and pattern.match(value.strip()) else None
-    elif name == "href":
-        v = value.strip()
-        if not _LINK.match(v):
-            keep = None
-        elif v.startswith("#") and not v.startswith("#" + _ID_PREFIX):
-            keep = "#" + _ID_PREFIX + v[1:]  # the ids are prefixed (isolate_named_props)
-    if keep is None:
-        dropped = _DROPPED.get()
-        if dropped is not None:
-            dropped.append((tag, name))
-    return keep
-
-
-_POLICY = Policy(
-    tags=_TAGS, attributes=_ATTRIBUTES,
-    url_schemes=frozenset({"http", "https", "mailto", "data"}),
-    on_disallowed_tag=OnDisallowed.ESCAPE,      # what the student wrote still shows, as text
-    remove_with_content=frozenset({"style"}),   # a stylesheet's text would only be noise
-    strip_comments=True, css_properties=_CSS, attribute_filter=_attribute,
-    isolate_named_props=True,                   # ids cannot clobber the page's own (formgrader inputs)
-    add_link_rel=frozenset({"noopener", "noreferrer", "nofollow"}),
-    allow_svg=False, allow_mathml=False,
-)
-_SANITIZER = Sanitizer(_POLICY)
-
-
-def _report(markup: str) -> tuple[str, list]:
-    token = _DROPPED.set([])
-    try:
-        clean, removed = _SANITIZER.sanitize_report(markup)
-        return clean, list(removed) + _DROPPED.get()
-    finally:
-        _DROPPED.reset(token)
-
-
-def clean_html(markup) -> str:
-    """``markup`` (an HTML fragment, any untrusted string) with nothing active left.
-
-    Allowed: formatting, tables, lists, headings, links to ``http(s):``/``mailto:``/fragments,
-    ``<img>`` with a ``data:image/png|jpeg|gif`` source and ``<video>``/``<source>`` with a
-    ``data:video/mp4|webm|ogg`` source, inline styles from a short list of layout properties.
-    Any other tag is shown escaped, as text (``<style>`` is dropped with its content); event
-    handlers, ``javascript:`` and external media URLs, ``<svg>``, ``<math>``, ``<iframe>``,
-    ``<meta>``, ``<base>``, forms and comments never survive; ids get a ``user-content-`` prefix.
-    Idempotent. Also the pages' ``clean_html`` Jinja filter.
-    """
-    if markup is None:
-        return ""
-    if isinstance(markup, bytes):
-        markup = markup.decode("utf-8", "replace")
-    return _report(str(markup))[0]
-
-
-# --------------------------------------------------------------------------- markdown
-
-_FORMAT_ONLY = re.compile(r"\n(?=[ \t]*\n)")
-
-
-def _render_markdown(source: str, attachments: dict | None = None) -> str:
-    """Markdown to HTML the way nbconvert's pages do it (math kept as text for MathJax)."""
-    from nbconvert.filters.markdown_mistune import IPythonRenderer, MarkdownWithMath
-
-    renderer = IPythonRenderer(escape=False, attachments=attachments or {}, embed_images=False)
-    return MarkdownWithMath(renderer=renderer).render(source)
-
-
-def safe_markdown(source: str, attachments: dict | None = None) -> str:
-    """Markdown text that renders inert everywhere: ``source`` itself when nothing in its
-    rendering is active, else its sanitized rendering as one HTML block.
-
-    The rendering is nbconvert's (the pages' own); when the sanitizer drops nothing from it the
-    source is returned unchanged, so ordinary answers, math with ``<`` and code keep their
-    markdown. Otherwise the result is ``<div class="labkit-sanitized">...</div>`` holding
-    :func:`clean_html` of the rendering, with blank lines written as ``&#10;`` so that every
-    markdown reader (nbconvert's mistune, JupyterLab's marked) reads it as a single HTML block;
-    math stays as ``$...$`` text, which MathJax typesets in the page. Idempotent.
-    """
-    if not isinstance(source, str):
-        source = "".join(source) if isinstance(source, list) else str(source)
-    try:
-        rendered = _render_markdown(source, attachments)
-    except Exception:  # e.g. a reference to a missing attachment: show the text, escaped
-        rendered = f"<pre>{html.escape(source)}</pre>"
-        clean = rendered
-    else:
-        clean, removed = _report(rendered)
-        if not removed:
-            return source
-    return '<div class="labkit-sanitized">\n' + _FORMAT_ONLY.sub("&#10;", clean.strip()) + "\n</div>\n"
-
-
-# --------------------------------------------------------------------------- outputs and cells
-
-_B64 = re.compile(r"[A-Za-z0-9+/=\s]*\Z")
-_WORD = re.compile(r"[\w.+-]{1,100}\Z")
-_CELL_ID = re.compile(r"[a-zA-Z0-9_-]{1,64}\Z")
-
-
-def _text(value) -> str:
-    if isinstance(value, list):
-        return "".join(str(v) for v in value)
-    return value if isinstance(value, str) else str(value)
-
-
-def _is_base64(value: str) -> bool:
-    if not _B64.match(value):
-        return False
-    try:
-        base64.b64decode("".join(value.split()), validate=True)
-    except (binascii.Error, ValueError):
-        return False
-    return True
-
-
-def _count(value):
-    return value if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 10**9 else None
-
-
-def _size(value):
-    if isinstance(value, bool):
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return int(number) if 0 < number < 100000 else None
-
-
-def _image_metadata(meta) -> dict:
-    out = {}
-    if not isinstance(meta, dict):
-        return out
-    for key in ("width", "height"):
-        if key in meta and _size(meta[key]) is not None:
-            out[key] = _size(meta[key])
-    if isinstance(meta.get("unconfined"), bool):
-        out["unconfined"] = meta["unconfined"]
-    if isinstance(meta.get("alt"), str):
-        out["alt"] = meta["alt"][:1000]
-    if meta.get("needs_background") in ("light", "dark"):
-        out["needs_background"] = meta["needs_background"]
-    return out
-
-
-def clean_output(output) -> NotebookNode | None:
-    """A fresh, inert copy of one code-cell output, or None for an unknown output type.
-
-    Only the fields nbformat defines are copied, each checked (a kernel can send anything).
-    Display data: see the module docstring; a ``text/plain`` note names what was dropped when
-    no textual form is left, so the grader sees that something was there.
-    """
-    if not isinstance(output, dict):
-        return None
-    kind = output.get("output_type")
-    if kind == "stream":
-        name = output.get("name") if output.get("name") in ("stdout", "stderr") else "stdout"
-        return new_output("stream", name=name, text=_text(output.get("text", "")))
-    if kind == "error":
-        tb = output.get("traceback") or []
-        return new_output("error", ename=_text(output.get("ename", "")), evalue=_text(output.get("evalue", "")),
-                          traceback=[_text(line) for line in tb] if isinstance(tb, list) else [_text(tb)])
-    if kind not in ("display_data", "execute_result"):
-        return None
-    data, dropped = {}, []
-    raw = output.get("data") if isinstance(output.get("data"), dict) else {}
-    for mime, value in raw.items():
-        if mime in RASTER:
-            value = _text(value)
-            if _is_base64(value):
-                data[mime] = value
-            else:
-                dropped.append(mime)
-        elif mime in ("text/plain", "text/latex"):
-            data[mime] = _text(value)
-        elif mime == "application/json":
-            try:
-                data[mime] = json.loads(json.dumps(value))
-            except (TypeError, ValueError):
-                dropped.append(mime)
-        elif mime == "text/html":
-            data[mime] = clean_html(_text(value))
-        elif mime == "text/markdown":
-            data[mime] = safe_markdown(_text(value))
-        else:
-            dropped.append(str(mime))
-    if dropped and not any(m in data for m in ("text/plain", "text/html", "text/markdown")):
-        data["text/plain"] = f"[not shown: {', '.join(sorted(dropped))} output (active or unknown content)]"
-    meta = output.get("metadata") if isinstance(output.get("metadata"), dict) else {}
-    metadata = {m: _image_metadata(meta[m]) for m in RASTER if m in data and m in meta}
-    metadata = {m: v for m, v in metadata.items() if v}
-    if kind == "execute_result":
-        return new_output(kind, data=data, metadata=metadata, execution_count=_count(output.get("execution_count")))
-    return new_output(kind, data=data, metadata=metadata)
-
-
-def _attachments(attachments) -> tuple[dict, dict]:
-    """(what markdown renders with, what the cell keeps): raster images only, where there are any."""
-    render, keep = {}, {}
-    if not isinstance(attachments, dict):
-        return render, keep
-    for name, bundle in attachments.items():
-        if not isinstance(bundle, dict):
-            continue
-        raster = {m: _text(v) for m, v in bundle.items() if m in RASTER and _is_base64(_text(v))}
-        if raster:
-            render[name] = keep[name] = raster
-        else:
-            render[name] = {m: _text(v) for m, v in bundle.items()}  # renders, and is then dropped
-    return render, keep
-
-
-def clean_cell(cell) -> NotebookNode:
-    """``cell`` made inert in place (and returned): outputs, markdown, raw HTML, attachments,
-    execution count, id and tags. Code sources are left alone: every reader shows them as
-    highlighted, escaped text."""
-    kind = cell.get("cell_type")
-    if kind == "code":
-        cell["outputs"] = [o for o in (clean_output(o) for o in cell.get("outputs") or []) if o is not None]
-        cell["execution_count"] = _count(cell.get("execution_count"))
-    elif kind == "markdown":
-        render, keep = _attachments(cell.get("attachments"))
-        cell["source"] = safe_markdown(_text(cell.get("source", "")), render)
-        if "attachments" in cell:
-            if keep:
-                cell["attachments"] = keep
-            else:
-                del cell["attachments"]
-    else:  # raw (shown verbatim by nbconvert's HTML when its format is HTML) and anything unknown
-        if kind != "raw":
-            cell["cell_type"] = "raw"
-            for key in ("outputs", "execution_count"):
-                cell.pop(key, None)
-        cell["source"] = clean_html(_text(cell.get("source", "")))
-        cell.pop("attachments", None)
-    if "id" in cell and not (isinstance(cell["id"], str) and _CELL_ID.match(cell["id"])):
-        cell["id"] = hashlib.sha1(repr(cell["id"]).encode()).hexdigest()[:12]
-    meta = cell.get("metadata")
-    if isinstance(meta, dict) and "tags" in meta:
-        tags = meta["tags"] if isinstance(meta["tags"], list) else []
-        meta["tags"] = [t for t in tags if isinstance(t, str) and _WORD.match(t)]
-    return cell
-
-
-def clean_notebook(nb) -> NotebookNode:
-    """Every cell through :func:`clean_cell`; the saved widget state (``metadata.widgets``, which
-    the pages would turn into live widgets) removed; ``language_info`` reduced to plain names."""
-    for cell in nb.get("cells", []):
-        clean_cell(cell)
-    meta = nb.get("metadata")
-    if isinstance(meta, dict):
-        meta.pop("widgets", None)
-        info = meta.get("language_info")
-        if isinstance(info, dict):
-            safe = {}
-            for k, v in info.items():
-                if isinstance(v, str) and _WORD.match(v):
-                    safe[k] = v
-                elif k == "codemirror_mode" and isinstance(v, dict):
-                    mode = {a: b for a, b in v.items() if (isinstance(b, str) and _WORD.match(b)) or _count(b) is not None}
-                    safe[k] = mode
-            meta["language_info"] = safe
-        if "title" in meta and not isinstance(meta["title"], str):
-            del meta["title"]
-    return nb
 
 
 class SanitizeSubmission(Preprocessor):
@@ -413,18 +80,14 @@ class SafeMarkdown2HTML(LoggingConfigurable):
     exporter's settings), then :func:`clean_html`. nbgrader's feedback and formgrade templates
     render markdown cells and the grader's comments with it."""
 
-    from jinja2 import pass_context as _pass_context
-    jinja_pass_arg = _pass_context(lambda context, source: source).jinja_pass_arg
-    del _pass_context
+    jinja_pass_arg = pass_context(lambda context, source: source).jinja_pass_arg
 
     def __call__(self, context, source):
-        from markupsafe import Markup
-
         exporter = self.parent
         if exporter is not None and hasattr(exporter, "markdown2html"):
             rendered = exporter.markdown2html(context, source)
         else:
-            rendered = _render_markdown(source, context.get("cell", {}).get("attachments", {}))
+            rendered = render_markdown(source, context.get("cell", {}).get("attachments", {}))
         return Markup(clean_html(rendered))  # noqa: S704 (sanitized above)
 
 
@@ -447,7 +110,7 @@ def _formgrade_snippets() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Hashes of the static inline scripts and event handlers of nbgrader's formgrade page
     (read from the installed templates, so they follow nbgrader's version). Scripts with
     template expressions are not listed: they sit in the head before the policy and have run."""
-    import nbgrader.server_extensions.formgrader.handlers as fg
+    import nbgrader.server_extensions.formgrader.handlers as fg  # heavy: nbgrader's web server (tornado)
 
     scripts, handlers = [], []
     for path in sorted(Path(fg.template_path, "formgrade").glob("*.j2")):
@@ -513,8 +176,6 @@ class PageHead(LoggingConfigurable):
     """
 
     def __call__(self, url=None):
-        from markupsafe import Markup
-
         exporter = self.parent
         url = url or getattr(exporter, "mathjax_url", None) or MATHJAX_URL
         formgrader = getattr(exporter, "template_name", "") == "formgrade"
@@ -536,7 +197,8 @@ def configure(c) -> None:
     sets the feedback's preprocessors (grades, CSS, hidden tests' code cleared) and the HTML
     exporter's settings, which nbgrader's feedback and its formgrader both read.
     """
-    from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
+    # heavy: nbgrader's converters and preprocessors load its gradebook (SQLAlchemy) and the
+    # formgrader its web server; only an nbgrader process, which has them, configures pages
     from nbgrader.converters import Autograde
     from nbgrader.preprocessors import ClearHiddenTests, GetGrades
     import nbgrader.server_extensions.formgrader.handlers as fg

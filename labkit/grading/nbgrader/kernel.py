@@ -44,6 +44,7 @@ def kernel_kit(dest) -> Path:
     shutil.copytree(src, dest / "labkit", ignore=ignore)
     for p in [dest, *dest.rglob("*")]:
         p.chmod(0o755 if p.is_dir() else 0o644)
+    return dest
 
 
 def sandbox_mode() -> str:
