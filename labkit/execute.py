@@ -318,7 +318,8 @@ def write_index(entries: list[dict], site: Path, title: str | None = None,
 
 def page_exporter():
     """nbconvert's HTML exporter for the site's pages (lab template, local MathJax)."""
-    from jinja2 import DictLoader  # nbconvert's dependency: the notebooks extra
+    # optional and heavy: nbconvert (and its jinja2) come with the notebooks extra; only the site needs them
+    from jinja2 import DictLoader
     from nbconvert import HTMLExporter
 
     return HTMLExporter(template_name="lab", template_file="labkit_page.html.j2",

@@ -49,6 +49,7 @@ import re
 import sys
 from pathlib import Path
 
+import nbformat
 from nbconvert.preprocessors import Preprocessor
 from traitlets import Bool, Enum, List, Unicode, Union, validate
 
@@ -163,6 +164,7 @@ class OptionalExercises(Preprocessor):
 def configure(c) -> None:
     """Put :class:`OptionalExercises` into ``c.GenerateAssignment.preprocessors``, before
     nbgrader's ``ClearSolutions`` (nbgrader's default list when none is configured)."""
+    # heavy: nbgrader loads its gradebook (SQLAlchemy); only nbgrader's own config calls this
     from nbgrader.converters import GenerateAssignment
     from nbgrader.preprocessors import ClearSolutions
 
@@ -181,8 +183,6 @@ def configure(c) -> None:
 
 def main(argv=None) -> int:
     """``python -m labkit.exercises FOLDER``: the optional exercises of its notebooks."""
-    import nbformat
-
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1 or not Path(args[0]).is_dir():
         print("usage: python -m labkit.exercises SOURCE_FOLDER  (e.g. notebooks/source/lab2)")

@@ -18,11 +18,16 @@ import os
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
+
+from tqdm.auto import tqdm
 
 from labkit.course.course import Course
 from labkit.course.grades import not_graded, record_outcomes, reports, write_penalties
 from labkit.course.text import clean
+from labkit.grading import sandbox
+from labkit.grading.secret import course_secret
 
 __all__ = ["GradingReport", "AutogradeRun", "autograde", "diagnose", "preflight", "LOG_FILE", "RETRIES"]
 
@@ -132,9 +137,8 @@ def preflight(course: Course, assignment: str) -> list[str]:
     ``source/`` and computes each check's reference once (a missing robot model would
     otherwise cost every student that problem). Returns warnings for the summary.
     """
+    # heavy: nbgrader, and nbformat for the plans (over a second); only grading needs them
     from labkit.grading import nbgrader as gnb
-    from labkit.grading import sandbox
-    from labkit.grading.secret import course_secret
     from labkit.grading.trusted import plan_file
 
     steps = course.nbgrader_config().Autograde.get("autograde_preprocessors", [])
@@ -172,8 +176,6 @@ _WORKER = {}
 
 def _worker_init(root: str) -> None:
     """An autograde worker: grading mode, stderr to the course's log, its own nbgrader API."""
-    import warnings
-
     os.environ["LABKIT_MODE"] = "grading"
     log = open(os.path.join(root, LOG_FILE), "a", encoding="utf-8")
     os.dup2(log.fileno(), 2)
@@ -229,9 +231,6 @@ def autograde(course: Course, assignment: str, students=None, jobs: int | None =
         release(course, assignment)
     course.sync_duedate(assignment)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
-
-    from tqdm.auto import tqdm
-
     out: dict[str, GradingReport] = {}
     retry: list[str] = []
     bar = tqdm(total=len(todo), desc=f"autograde {assignment}", unit="student", disable=not progress)

@@ -46,7 +46,7 @@ def release(course: Course, assignment: str):
         detail = (result.get("error") or "").strip() or (result.get("log") or "").strip()
         raise RuntimeError(f"generate_assignment {assignment} failed:\n{detail}")
     if importlib.util.find_spec("labkit.grading.expected") is not None:
-        from labkit.grading import expected
+        from labkit.grading import expected  # optional: a course's labkit may have no expected data
 
         build = getattr(expected, "build", None)
         if build is not None:
@@ -60,7 +60,7 @@ def feedback(course: Course, assignment: str, students=None, progress: bool = Tr
     The late penalties are stored from the current scores first, so the page's
     "Late submission penalty" line counts manual grades given since the last autograde.
     """
-    from tqdm.auto import tqdm
+    from tqdm.auto import tqdm  # heavy for the reading commands: tqdm.auto loads asyncio (40 ms)
 
     st = status(course, assignment)
     graded = [r.student for r in st.rows if r.score is not None]
@@ -156,10 +156,11 @@ def cmd_collect(course: Course, args) -> int:
 
 
 def cmd_autograde(course: Course, args) -> int:
+    # heavy for the reading commands (status, export): autograde loads labkit.grading and tqdm
     from labkit.course.autograde import autograde
 
     if args.no_sandbox:
-        from labkit.grading.nbgrader import SANDBOX_ENV
+        from labkit.grading.nbgrader import SANDBOX_ENV  # heavy: the package loads nbgrader
 
         os.environ[SANDBOX_ENV] = "none"
     assignment = course.assignment(args.assignment)

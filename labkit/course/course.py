@@ -25,6 +25,7 @@ from pathlib import Path
 
 from traitlets import Bool, Dict, Float, Int, Unicode
 from traitlets.config import Configurable
+from traitlets.config.loader import PyFileConfigLoader
 
 from labkit.course.text import format_timestamp, parse_timestamp, parse_utc
 
@@ -109,8 +110,6 @@ class Course:
     # ------------------------------------------------------------------ configuration
 
     def _load_config(self, settings_only: bool):
-        from traitlets.config.loader import PyFileConfigLoader
-
         old = os.environ.get(SETTINGS_ONLY_ENV)
         if settings_only:
             os.environ[SETTINGS_ONLY_ENV] = "1"
@@ -141,7 +140,7 @@ class Course:
     def coursedir(self):
         """nbgrader's :class:`~nbgrader.coursedir.CourseDirectory` of this course (imports nbgrader)."""
         if self._coursedir is None:
-            from nbgrader.coursedir import CourseDirectory
+            from nbgrader.coursedir import CourseDirectory  # heavy: nbgrader (SQLAlchemy, tornado)
 
             self._coursedir = CourseDirectory(config=self.nbgrader_config())
         return self._coursedir
@@ -262,7 +261,7 @@ class Course:
 
     def api(self):
         """nbgrader's :class:`~nbgrader.apps.NbGraderAPI` for this course (imports nbgrader)."""
-        from nbgrader.apps import NbGraderAPI
+        from nbgrader.apps import NbGraderAPI  # heavy: nbgrader (SQLAlchemy, tornado)
 
         _use_this_environment()
         return NbGraderAPI(coursedir=self.coursedir, config=self.nbgrader_config())
@@ -270,7 +269,7 @@ class Course:
     def gradebook(self):
         """nbgrader's :class:`~nbgrader.api.Gradebook` (a context manager): every write to the
         gradebook goes through it (imports nbgrader)."""
-        from nbgrader.api import Gradebook
+        from nbgrader.api import Gradebook  # heavy: nbgrader (SQLAlchemy)
 
         _use_this_environment()
         return Gradebook(f"sqlite:///{self.db_path}", course_id=self.coursedir.course_id)

@@ -271,7 +271,7 @@ def write_penalties(course: Course, assignment: str, students=None) -> dict[str,
     out: dict[str, float] = {}
     if not course.db_path.is_file():
         return out
-    from nbgrader.api import MissingEntry
+    from nbgrader.api import MissingEntry  # heavy: nbgrader (SQLAlchemy); the gradebook is open by then
 
     with course.gradebook() as gb:
         try:

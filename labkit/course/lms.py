@@ -48,7 +48,9 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
+from zoneinfo import ZoneInfo
 
+import dateutil.parser
 from traitlets import List, Unicode
 from traitlets.config import Configurable
 
@@ -157,8 +159,6 @@ def _entry_time(info: zipfile.ZipInfo, tz: str) -> _dt.datetime | None:
         return None
     if tz.upper() == "UTC":
         return local
-    from zoneinfo import ZoneInfo
-
     return local.replace(tzinfo=ZoneInfo(tz)).astimezone(_dt.timezone.utc).replace(tzinfo=None)
 
 
@@ -230,7 +230,7 @@ def _uploader(gd: dict | None) -> str:
 
 def _validate(data: bytes, graded: set[str]) -> str | None:
     """Why ``data`` is not a notebook of this assignment (None when it is one)."""
-    import nbformat
+    import nbformat  # heavy: over a second (jsonschema); only an upload with notebooks needs it
 
     try:
         nb = nbformat.reads(data.decode("utf-8"), as_version=4)
@@ -317,14 +317,10 @@ def _name_time(text: str, tz: str) -> _dt.datetime:
     m = _BB_TIME.match(text)
     if m:
         text = f"{m.group(1)} {m.group(2)}:{m.group(3)}:{m.group(4)}"
-    from dateutil.parser import parse
-
-    ts = parse(text)
+    ts = dateutil.parser.parse(text)
     if ts.tzinfo is None:
         if tz.upper() == "UTC":
             return ts
-        from zoneinfo import ZoneInfo
-
         ts = ts.replace(tzinfo=ZoneInfo(tz))
     return ts.astimezone(_dt.timezone.utc).replace(tzinfo=None)
 

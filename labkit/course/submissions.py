@@ -264,7 +264,7 @@ def _drop_graded(course: Course, student: str, assignment: str) -> None:
     for step in ("autograded", "feedback"):
         shutil.rmtree(course.folder(step, student, assignment), ignore_errors=True)
     if assignment in course.gradebook_assignments():
-        from nbgrader.api import MissingEntry
+        from nbgrader.api import MissingEntry  # heavy: nbgrader (SQLAlchemy); the gradebook is open by then
 
         with course.gradebook() as gb:
             try:

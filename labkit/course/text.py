@@ -10,6 +10,9 @@ from __future__ import annotations
 import datetime as _dt
 import re
 
+import dateutil.parser
+import dateutil.tz
+
 __all__ = ["clean", "number", "percent", "format_timestamp", "parse_timestamp", "parse_utc", "short_time",
            "TIMESTAMP_FORMAT"]
 
@@ -75,9 +78,6 @@ def parse_utc(text: str) -> _dt.datetime:
     """``text`` (a date, a time and optionally a zone: ``2026-12-01 23:59:00 Europe/Berlin``)
     as naive UTC, read exactly as ``nbgrader.utils.parse_utc`` reads it (without importing
     nbgrader); ValueError when it is no date."""
-    import dateutil.parser
-    import dateutil.tz
-
     parts = text.split(" ")
     if len(parts) == 3:
         try:
