@@ -22,9 +22,12 @@ The package, by concern:
 
 * :mod:`~labkit.grading.runner` — run any function on any arguments in a forked child under
   time limits. Knows nothing about robots.
-* :mod:`~labkit.grading.results` — what a call gave (:class:`~labkit.grading.results.Call`,
-  :class:`~labkit.grading.results.Returned` and its ``ResultKind``) as plain JSON data.
+* :mod:`~labkit.grading.results` — what a call gave (:class:`~labkit.grading.results.Call`
+  with its ``CallStatus``, :class:`~labkit.grading.results.Returned` and its ``ResultKind``)
+  as plain JSON data.
 * :mod:`~labkit.grading.sandbox` — bubblewrap: no network, read-only system, limits.
+* :mod:`~labkit.grading.sanitize` — a submission's outputs and markdown made inert for
+  every page that shows them (instructor-only, with :mod:`~labkit.grading.pages`).
 * :mod:`~labkit.grading.problems` — one object per kind of problem (pose, Jacobian, screws;
   :class:`~labkit.grading.kinds.ProblemKind`): reference, shape, comparison, known mistakes.
 * :mod:`~labkit.grading.feedback` — the advice texts, each written once.
