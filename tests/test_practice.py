@@ -117,6 +117,20 @@ def test_mjcf_that_does_not_compile_is_reported(capsys):
     assert "could not read the MJCF" in out
 
 
+def test_a_check_whose_function_raises_names_the_error(capsys):
+    def broken(*args):
+        return 1 / 0
+
+    out = _out(capsys, practice.check_mjcf, broken, site="ee", reference=robots.three_r(),
+               configs={"a": np.zeros(3)})
+    assert out.startswith("Not right yet. broken raised ZeroDivisionError: division by zero")
+    import mujoco  # after labkit (imported above), which chose the OpenGL backend
+
+    model = mujoco.MjModel.from_xml_string(practice.three_r_mjcf())
+    out = _out(capsys, practice.check_frames, broken, model, np.zeros((2, model.nq)))
+    assert out.startswith("Not right yet. broken raised ZeroDivisionError")
+
+
 def test_or_labkit_falls_back_once_and_says_so(capsys):
     f = practice.or_labkit(blank, lambda x: 2 * x, "double")
     assert f(2) == 4 and f(3) == 6

@@ -72,6 +72,22 @@ def is_blank(fn, *args) -> bool:
     return False
 
 
+#: What :func:`attempt` returns when the call did not give a value.
+FAILED = object()
+
+
+def attempt(fn, name: str, *args):
+    """``fn(*args)``, or :data:`FAILED` after saying why: still blank (NotImplementedError),
+    or the exception it raised, by class and message."""
+    try:
+        return fn(*args)
+    except NotImplementedError:
+        not_yet_written(name)
+    except Exception as exc:  # noqa: BLE001 - any error of the student's code is feedback
+        not_right_yet(f"{name} raised {type(exc).__name__}: {exc}")
+    return FAILED
+
+
 def vec(x) -> str:
     """A vector as the messages show it: 4 decimals, tiny entries as 0."""
     return np.array2string(np.asarray(x, dtype=float), precision=4, suppress_small=True, separator=", ")

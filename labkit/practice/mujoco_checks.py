@@ -13,7 +13,7 @@ import numpy as np
 
 from labkit import gl
 from labkit.lie import make_transform
-from labkit.practice.feedback import function_name, is_function, not_right_yet, not_yet_written, returned_array
+from labkit.practice.feedback import FAILED, attempt, function_name, is_function, not_right_yet, returned_array
 from labkit.practice.graded import check_pose, first_config
 
 __all__ = ["check_mjcf", "check_frames"]
@@ -34,13 +34,8 @@ def check_mjcf(make_xml, *, site: str, reference, configs, nq: int | None = None
     if not is_function(make_xml, "the function that returns the MJCF text"):
         return
     name = name or function_name(make_xml)
-    try:
-        xml = make_xml()
-    except NotImplementedError:
-        not_yet_written(name)
-        return
-    except Exception as exc:  # noqa: BLE001 - feedback
-        not_right_yet(f"{name} raised {type(exc).__name__}: {exc}")
+    xml = attempt(make_xml, name)
+    if xml is FAILED:
         return
     if not isinstance(xml, str):
         not_right_yet(f"{name} should return the MJCF text (a str), got a {type(xml).__name__}.")
@@ -89,13 +84,8 @@ def check_frames(fn, model, traj, *, width: int = 160, height: int = 120) -> Non
     if traj.ndim != 2 or traj.shape[1] != model.nq:
         raise ValueError(f"traj must have shape (T, {model.nq}), got {traj.shape}")
     data = mujoco.MjData(model)
-    try:
-        frames = fn(model, data, traj, width, height)
-    except NotImplementedError:
-        not_yet_written(name)
-        return
-    except Exception as exc:  # noqa: BLE001 - feedback
-        not_right_yet(f"{name} raised {type(exc).__name__}: {exc}")
+    frames = attempt(fn, name, model, data, traj, width, height)
+    if frames is FAILED:
         return
     arr = returned_array(frames, name, "a list of images", "", "`return frames`")
     if arr is None:
