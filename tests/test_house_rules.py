@@ -1,5 +1,5 @@
 """labkit's house rules, read off the source: small modules, imports at the top unless a
-comment says why, and no import circle.
+comment says why, no import circle, private names kept in their module.
 
 Each rule is a function over source text, tried first on a small example that breaks it, so
 a checker that stopped seeing anything would fail here too.
@@ -110,6 +110,17 @@ def circles(edges: dict[str, set[str]]) -> list[list[str]]:
     return sorted(groups)
 
 
+def private_names_imported(source: str, known: set[str]) -> list[tuple[int, str]]:
+    """``(line, name)`` of every ``from labkit.x import _name`` where ``_name`` is not a module:
+    a private name used outside its module."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("labkit"):
+            out += [(node.lineno, a.name) for a in node.names
+                    if a.name.startswith("_") and f"{node.module}.{a.name}" not in known]
+    return out
+
+
 # -- the checkers catch what they are meant to ---------------------------------------------
 
 def test_the_local_import_rule_sees_a_bare_import_and_accepts_a_reason():
@@ -138,6 +149,12 @@ def test_the_circle_finder_sees_a_loop_through_a_function_import():
     assert circles(edges) == [["pkg.a", "pkg.b", "pkg.c"]]
 
 
+def test_the_private_name_rule_sees_an_underscore_name_but_not_a_private_module():
+    known = {"labkit", "labkit.a", "labkit._kernels"}
+    src = "from labkit import _kernels\nfrom labkit.a import public, _secret\nfrom os import _exit\n"
+    assert private_names_imported(src, known) == [(2, "_secret")]
+
+
 # -- the rules, on labkit ------------------------------------------------------------------
 
 @pytest.mark.parametrize("module", sorted(_modules()))
@@ -163,3 +180,10 @@ def test_labkit_has_no_import_circle():
              for m, p in mods.items()}
     found = circles(edges)
     assert not found, "modules that import each other around a loop:\n" + "\n".join(", ".join(c) for c in found)
+
+
+def test_private_names_stay_in_their_module():
+    known = set(_modules())
+    bad = [f"{path.relative_to(PACKAGE.parent)}:{line}: {name}" for path in _modules().values()
+           for line, name in private_names_imported(path.read_text(encoding="utf-8"), known)]
+    assert not bad, "private names imported from another module (make them public there):\n" + "\n".join(bad)

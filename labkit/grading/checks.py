@@ -36,7 +36,7 @@ from labkit.grading.results import Call, CallStatus
 from labkit.grading.runner import run_calls
 
 __all__ = ["CheckFailed", "check", "check_pose", "check_jacobian", "check_screws", "decide",
-           "Planned", "CALL_TIMEOUT", "CHECK_BUDGET", "find_function", "course_cell"]
+           "Planned", "CALL_TIMEOUT", "CHECK_BUDGET", "find_function", "course_cell", "hung_before"]
 
 #: Seconds one call of the student's function may take. A correct solution takes
 #: milliseconds; loading a MuJoCo model inside the function ~1 s.
@@ -107,6 +107,14 @@ def course_cell() -> None:
 #: Functions that already ran past the time limit in this kernel: later checks say so at once
 #: instead of waiting again (keyed weakly: redefining the function clears it).
 _HUNG: "weakref.WeakKeyDictionary[Any, str]" = weakref.WeakKeyDictionary()
+
+
+def hung_before(fn) -> str | None:
+    """The case at which ``fn`` already ran past its time limit in this kernel, or None."""
+    try:
+        return _HUNG.get(fn)
+    except TypeError:  # not weakly referenceable: it cannot have been recorded
+        return None
 
 
 def find_function(fn, namespace: dict | None, nargs: int) -> Callable:
@@ -238,10 +246,7 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
     found = violations(_kernel_sources(), name, rules, _graded_names()) if isinstance(fn, str) else []
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        try:
-            hung_at = _HUNG.get(func)
-        except TypeError:  # not weak-referenceable
-            hung_at = None
+        hung_at = hung_before(func)
         if hung_at is not None:
             raise CheckFailed(f"{name} was not run: it did not return within the time limit in an "
                               f"earlier test ({hung_at}). Fix the endless loop, run the cell that "

@@ -25,7 +25,7 @@ import types
 
 import numpy as np
 
-from labkit.grading.checks import _HUNG
+from labkit.grading.checks import hung_before
 from labkit.grading.results import Call, CallStatus
 from labkit.grading.runner import run_calls
 
@@ -67,11 +67,7 @@ def _harvest(ns: dict, chk: dict) -> dict:
     if not callable(fn):
         return {"function": chk["function"], "missing": True, "calls": []}
     args = [tuple(np.array(a, dtype=float) for a in case) for case in chk["args"]]
-    try:
-        hung = _HUNG.get(fn)
-    except TypeError:
-        hung = None
-    if hung is not None:  # it already hung in this kernel: do not wait for it again
+    if hung_before(fn) is not None:  # it already hung in this kernel: do not wait for it again
         calls = [Call(CallStatus.TIMEOUT, exc_message="call")] + [Call(CallStatus.SKIPPED) for _ in args[1:]]
     else:
         calls = run_calls(fn, args, timeout=chk["timeout"], budget=chk["budget"], watch=chk["watch"])

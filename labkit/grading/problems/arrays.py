@@ -19,7 +19,7 @@ import numpy as np
 
 import labkit.grading.feedback as fb
 from labkit.grading.kinds import ProblemKind
-from labkit.grading.problems.base import Case, Mistake, Problem, Verdict, _is_expected
+from labkit.grading.problems.base import Case, Mistake, Problem, Verdict, is_expected_reference
 from labkit.grading.results import Call, CallStatus, ResultKind, Returned
 
 __all__ = ["ValueAnswer", "ArrayProblem"]
@@ -98,7 +98,7 @@ class ArrayProblem(Problem):
         if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and tol > 0):
             raise ValueError(f"tol must be a positive number, got {tol!r}")
         self.n, self.tol, self.name = n, float(tol), name
-        self.expected_reference = reference if _is_expected(reference) else None
+        self.expected_reference = reference if is_expected_reference(reference) else None
         self.reference = None if self.expected_reference is not None else reference
         self._mistakes = mistakes
         #: Appended to the function's name in headlines (e.g. the frame a student chose).

@@ -31,7 +31,7 @@ POSE_TOL = 1e-6
 JACOBIAN_TOL = 1e-6
 
 
-def _is_expected(reference) -> bool:
+def is_expected_reference(reference) -> bool:
     """Whether ``reference`` is an :class:`~labkit.grading.expected.ExpectedReference` (one
     exists only once that module is imported; importing it here is not needed)."""
     mod = sys.modules.get("labkit.grading.expected")
@@ -171,7 +171,7 @@ class Problem(abc.ABC):
         if r.kind == ResultKind.NONE:
             return None, f"{name} returned None. Did you forget `return` at the end of the function?"
         if r.kind in (ResultKind.OTHER, ResultKind.TUPLE):
-            tname = r.type_name if echo else _safe_type(r.type_name)
+            tname = r.type_name if echo else shown_type_name(r.type_name)
             detail = (r.detail if echo else "") or (f"{len(r.items)} items" if r.kind == ResultKind.TUPLE else "")
             return None, (f"{name} returned a {tname}{f' ({detail})' if detail else ''}; expected a numpy "
                           f"array of shape {shape} ({self.what}).")
@@ -208,7 +208,7 @@ class Problem(abc.ABC):
         if call.status is CallStatus.RAISED:
             return ("is not written yet (raises NotImplementedError)"
                     if call.exc_type == "NotImplementedError" and not call.exc_message
-                    else f"raised {_safe_type(call.exc_type)}")
+                    else f"raised {shown_type_name(call.exc_type)}")
         return {CallStatus.TIMEOUT: "did not return within the time limit",
                 CallStatus.CRASHED: "crashed (its process died)",
                 CallStatus.SKIPPED: "was not run (after a time-out)"}.get(call.status, "")
@@ -265,7 +265,7 @@ def _is_hidden(config) -> bool:
     return bool(hidden) if hidden is not None else str(config.label).startswith("hidden")
 
 
-def _safe_type(name: str) -> str:
+def shown_type_name(name: str) -> str:
     """An exception or value type's name when it is Python's or numpy's own; the submission
     chooses any other name, so it is not repeated where ``echo`` is off."""
     if isinstance(getattr(builtins, name, None), type) or name in ("ndarray", "matrix", "float64", "int64"):

@@ -18,7 +18,7 @@ import labkit.lie as lie
 from labkit.chain import Chain
 from labkit.grading.kinds import ProblemKind
 from labkit.grading.problems.arrays import ArrayProblem
-from labkit.grading.problems.base import JACOBIAN_TOL, POSE_TOL, Verdict, _is_expected
+from labkit.grading.problems.base import JACOBIAN_TOL, POSE_TOL, Verdict, is_expected_reference
 from labkit.grading.problems.frames import FrameReference, ModelFrame
 from labkit.grading.problems.mistakes import chain_jacobian_mistakes, chain_pose_mistakes
 
@@ -49,7 +49,7 @@ class PoseProblem(ArrayProblem):
         if isinstance(reference, Chain):
             super().__init__(reference.fk, reference.n, tol, reference.name,
                              functools.partial(chain_pose_mistakes, reference))
-        elif _is_expected(reference):
+        elif is_expected_reference(reference):
             super().__init__(reference, reference.n, tol, reference.title)
         elif isinstance(reference, FrameReference):
             super().__init__(reference.pose, reference.n, tol, reference.name, reference.mistakes)
@@ -186,7 +186,7 @@ class JacobianProblem(ArrayProblem):
         if isinstance(reference, Chain):
             super().__init__(reference.jacobian, reference.n, tol, reference.name,
                              functools.partial(chain_jacobian_mistakes, reference))
-        elif _is_expected(reference):
+        elif is_expected_reference(reference):
             super().__init__(reference, reference.n, tol, reference.title)
         elif callable(reference) and not isinstance(reference, (FrameReference, ModelFrame)):  # frames give poses
             super().__init__(reference, None, tol, getattr(reference, "__name__", "the reference function"))

@@ -14,7 +14,7 @@ import numpy as np
 import labkit.grading.feedback as fb
 from labkit.chain import Chain
 from labkit.grading.kinds import ProblemKind
-from labkit.grading.problems.base import POSE_TOL, Case, Problem, Verdict, _is_expected, _safe_type
+from labkit.grading.problems.base import POSE_TOL, Case, Problem, Verdict, is_expected_reference, shown_type_name
 from labkit.grading.results import ResultKind, Returned
 
 __all__ = ["ValueScrews", "ScrewsProblem"]
@@ -68,7 +68,7 @@ class ScrewsProblem(Problem):
         if isinstance(reference, Chain):
             self.chain, self.n, self.name = reference, reference.n, reference.name
             self.key = ValueScrews(reference.M, reference.S_list, self.tol)
-        elif _is_expected(reference):
+        elif is_expected_reference(reference):
             self.chain, self.n, self.name = None, reference.n, reference.title
             self.key = reference.screws(self.tol)
         else:
@@ -88,7 +88,7 @@ class ScrewsProblem(Problem):
             return Verdict(False, problem, [False])
         r = call.returned
         if r.kind != ResultKind.TUPLE or len(r.items) != 2:
-            what = r.type_name if echo else _safe_type(r.type_name)
+            what = r.type_name if echo else shown_type_name(r.type_name)
             got = "None" if r.kind == ResultKind.NONE else f"a {what}" + (f" of shape {r.shape}" if r.shape else "")
             return Verdict(False, f"{name} must return two things, (M, S_list), but it returned {got}. "
                                   f"End it with `return M, S_list`.", [False])
@@ -180,4 +180,4 @@ class ScrewsProblem(Problem):
 def _what(r: Returned, echo: bool = True) -> str:
     if r.kind == ResultKind.ARRAY:
         return f"an array of shape {r.shape}"
-    return "None" if r.kind == ResultKind.NONE else f"a {r.type_name if echo else _safe_type(r.type_name)}"
+    return "None" if r.kind == ResultKind.NONE else f"a {r.type_name if echo else shown_type_name(r.type_name)}"
