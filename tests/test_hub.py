@@ -24,6 +24,7 @@ import nbformat
 import pytest
 
 from labkit.grading import sandbox
+from labkit.grading.secret import SECRET_FILE, course_secret
 
 REPO = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "lab2_problems"
@@ -109,6 +110,13 @@ def test_release_fetch_submit_collect_autograde_feedback(hub):
         shutil.chown(mine, user, user)
         _run([*nbg, "submit", ASSIGNMENT, *ex], home, user, home)
 
+    # Alice links a file only the instructor may read (the course's grading secret) into her
+    # submission in the exchange, named as a feedback page: nbgrader's collect copies what a
+    # link points to, and release_feedback hands out every *.html of a feedback folder.
+    secret = course_secret(root).decode()
+    [inbound] = (exchange / COURSE_ID / "inbound").glob(f"{alice}+{ASSIGNMENT}+*")
+    _run(["ln", "-s", root / SECRET_FILE, inbound / "leak.html"], base, alice, base / "home" / alice)
+
     _run([*nbg, "collect", ASSIGNMENT], root)
     for user in (alice, bob):
         assert (root / "submitted" / user / ASSIGNMENT / "timestamp.txt").is_file()
@@ -127,3 +135,10 @@ def test_release_fetch_submit_collect_autograde_feedback(hub):
         html = page.read_text(encoding="utf-8")
         scores[user] = next(line for line in html.splitlines() if "Score:" in line)
     assert "30.0 / 30.0" in scores[alice] and "22.0 / 30.0" in scores[bob], scores
+
+    # The secret went nowhere a student reads, nor into the course's copies of the submission.
+    readable = [exchange, base / "home" / alice, root / "submitted" / alice, root / "autograded" / alice,
+                root / "feedback" / alice]
+    leaked = [f for folder in readable for f in folder.rglob("*") if f.is_file() and not f.is_symlink()
+              and secret in f.read_text(encoding="utf-8", errors="replace")]
+    assert not leaked, leaked

@@ -52,7 +52,7 @@ from labkit.grading.sanitize import (RASTER, TEXTUAL, clean_cell, clean_html, cl
 
 __all__ = ["configure", "SanitizeSubmission", "SafeMarkdown2HTML", "PageHead", "clean_html",
            "safe_markdown", "clean_output", "clean_cell", "clean_notebook", "content_security_policy",
-           "MATHJAX_URL", "TEMPLATE_DIR", "RASTER", "TEXTUAL"]
+           "MATHJAX_URL", "TEMPLATE_DIR", "RASTER", "TEXTUAL", "SUBMITTED_PAGES"]
 
 #: Folder holding ``base/mathjax.html.j2``, the head macro that writes the page policy.
 TEMPLATE_DIR = Path(__file__).resolve().parent / "page_templates"
@@ -188,6 +188,10 @@ class PageHead(LoggingConfigurable):
 
 # --------------------------------------------------------------------------- configuration
 
+#: Files a submission may not bring along (they would pass for nbgrader's feedback pages).
+SUBMITTED_PAGES = ("*.html",)
+
+
 def configure(c) -> None:
     """Make every page nbgrader writes from a submission inert (see the module docstring).
 
@@ -195,11 +199,13 @@ def configure(c) -> None:
     appends :class:`SanitizeSubmission` to ``Autograde.autograde_preprocessors`` (after
     ``TrustedExecute`` and after ``SaveAutoGrades``, so grading sees the outputs as produced),
     sets the feedback's preprocessors (grades, CSS, hidden tests' code cleared) and the HTML
-    exporter's settings, which nbgrader's feedback and its formgrader both read.
+    exporter's settings, which nbgrader's feedback and its formgrader both read, and adds
+    :data:`SUBMITTED_PAGES` to ``CourseDirectory.ignore``.
     """
     # heavy: nbgrader's converters and preprocessors load its gradebook (SQLAlchemy) and the
     # formgrader its web server; only an nbgrader process, which has them, configures pages
     from nbgrader.converters import Autograde
+    from nbgrader.coursedir import CourseDirectory
     from nbgrader.preprocessors import ClearHiddenTests, GetGrades
     import nbgrader.server_extensions.formgrader.handlers as fg
 
@@ -222,3 +228,12 @@ def configure(c) -> None:
                               "labkit_page_head": PageHead}
     c.HTMLExporter.extra_template_basedirs = [str(TEMPLATE_DIR), fg.template_path]
     c.HTMLExporter.mathjax_url = MATHJAX_URL
+
+    # A page is nbgrader's only when it made it: the *.html a submission brings is never
+    # copied (collect, autograde, feedback), because release_feedback hands every *.html of
+    # a feedback folder to its student, and nbgrader's collect copies what a link in the
+    # exchange points to -- a link named leak.html to a file of the instructor's would come
+    # back to the student as "feedback".
+    ignore = c.CourseDirectory.get("ignore")
+    ignore = list(CourseDirectory.class_traits()["ignore"].default() if ignore is None else ignore)
+    c.CourseDirectory.ignore = ignore + [p for p in SUBMITTED_PAGES if p not in ignore]
