@@ -9,7 +9,9 @@ tests run no kernel; the one ``slow`` test autogrades three submissions twice.
 from __future__ import annotations
 
 import csv
+import datetime
 import os
+import pwd
 import shutil
 import sys
 import zipfile
@@ -22,6 +24,7 @@ from labkit.course import Course
 from labkit.course import exports, grades, roster
 from labkit.course.autograde import autograde
 from labkit.course.commands import release
+from labkit.course.exchange import collect_exchange
 from labkit.course.late import LatePenalty, Lateness
 from labkit.course.lms import collect
 
@@ -187,6 +190,64 @@ def test_a_recollect_never_loses_the_older_or_the_newer_notebook(root, notebooks
     got = collect(root, blackboard("again", "2026-12-01-10-00-00", notebooks["solution"]), ASSIGNMENT, "problems")
     assert got.placed == [] and any("the same notebook as jdoe's collected one" in s.reason for s in got.skipped)
     assert root.submitted_students(ASSIGNMENT) == ["jdoe"]  # superseded/ is outside nbgrader's folders
+
+
+def _inbound(tmp_path: Path, name: str, files: dict) -> Path:
+    """A folder of nbgrader's exchange inbound; ``files``: name -> text, or a callable making it."""
+    folder = tmp_path / "exchange" / "lab2-kinematics" / "inbound" / name
+    folder.mkdir(parents=True)
+    for fname, content in files.items():
+        content(folder / fname) if callable(content) else (folder / fname).write_text(content, encoding="utf-8")
+    return folder
+
+
+def _now_stamp() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f UTC")
+
+
+def test_exchange_collect_follows_no_link_reads_no_special_file_and_checks_the_owner(root, notebooks, tmp_path):
+    me = pwd.getpwuid(os.getuid()).pw_name
+    good = _inbound(tmp_path, f"{me}+{ASSIGNMENT}+2026-11-30 10:00:00.000000 UTC+a",
+                    {"problems.ipynb": notebooks["solution"], "timestamp.txt": _now_stamp(),
+                     "submission_secret.txt": "s3cret", "notes.html": "<script>x</script>"})
+    _inbound(tmp_path, f"{me}+{ASSIGNMENT}+2026-11-30 11:00:00.000000 UTC+b",
+             {"problems.ipynb": lambda p: os.mkfifo(p)})                      # would block a reader
+    _inbound(tmp_path, f"{me}+{ASSIGNMENT}+2026-11-30 12:00:00.000000 UTC+c",
+             {"problems.ipynb": lambda p: p.symlink_to("/dev/zero")})         # would never end
+    (good.parent / f"{me}+{ASSIGNMENT}+2026-11-30 13:00:00.000000 UTC+d").symlink_to(good)
+    _inbound(tmp_path, f"someone_else+{ASSIGNMENT}+2026-11-30 10:00:00.000000 UTC+e",
+             {"problems.ipynb": notebooks["blank"]})                          # written by me, not them
+    result = collect_exchange(root, ASSIGNMENT, "problems", tmp_path / "exchange")
+    reasons = "\n".join(s.reason for s in result.skipped)
+    assert "problems.ipynb: not a regular file" in reasons and "problems.ipynb: a link, not followed" in reasons
+    assert "not a folder (a link or a file): not followed" in reasons
+    assert f"named for someone_else but written by {me}" in reasons
+    [placed] = result.placed
+    assert placed.student == me and "left in the exchange: notes.html" in placed.reason
+    folder = root.folder("submitted", me, ASSIGNMENT)
+    assert sorted(p.name for p in folder.iterdir()) == ["problems.ipynb", "submission_secret.txt", "timestamp.txt"]
+    assert (folder / "problems.ipynb").read_text(encoding="utf-8") == notebooks["solution"]
+    assert "timestamp.txt" in placed.reason   # the stated time: written when the files were
+
+
+def test_exchange_collect_takes_the_change_time_over_a_forged_early_one(root, notebooks, tmp_path):
+    me = pwd.getpwuid(os.getuid()).pw_name
+    _inbound(tmp_path, f"{me}+{ASSIGNMENT}+2000-01-01 00:00:00.000000 UTC+a",
+             {"problems.ipynb": notebooks["solution"], "timestamp.txt": "2000-01-01 00:00:00.000000 UTC"})
+    [placed] = collect_exchange(root, ASSIGNMENT, "problems", tmp_path / "exchange").placed
+    assert "the exchange's change time; timestamp.txt says 2000-01-01 00:00" in placed.reason
+    assert root.timestamp(me, ASSIGNMENT).year == datetime.datetime.now().year
+
+
+def test_exchange_collect_without_the_owner_check(released, notebooks, tmp_path):
+    dest = tmp_path / "course"
+    shutil.copytree(released, dest)
+    with open(dest / "nbgrader_config.py", "a", encoding="utf-8") as fh:
+        fh.write("\nc.LabCourse.exchange_owner_check = False\n")
+    _inbound(tmp_path, f"someone_else+{ASSIGNMENT}+2026-11-30 10:00:00.000000 UTC+e",
+             {"problems.ipynb": notebooks["degrees"], "timestamp.txt": _now_stamp()})
+    [placed] = collect_exchange(Course(dest), ASSIGNMENT, "problems", tmp_path / "exchange").placed
+    assert placed.student == "someone_else"
 
 
 def test_a_custom_scheme_from_the_config(released, notebooks, tmp_path):

@@ -110,16 +110,36 @@ def test_release_fetch_submit_collect_autograde_feedback(hub):
         shutil.chown(mine, user, user)
         _run([*nbg, "submit", ASSIGNMENT, *ex], home, user, home)
 
-    # Alice links a file only the instructor may read (the course's grading secret) into her
-    # submission in the exchange, named as a feedback page: nbgrader's collect copies what a
-    # link points to, and release_feedback hands out every *.html of a feedback folder.
+    # The exchange's inbound folder is writable by every student. Alice links a file only the
+    # instructor may read (the course's grading secret) into her submission, named as a
+    # feedback page: nbgrader's collect would copy what the link points to, and
+    # release_feedback hands out every *.html of a feedback folder.
     secret = course_secret(root).decode()
     [inbound] = (exchange / COURSE_ID / "inbound").glob(f"{alice}+{ASSIGNMENT}+*")
     _run(["ln", "-s", root / SECRET_FILE, inbound / "leak.html"], base, alice, base / "home" / alice)
+    # She also claims to have submitted in 2000 ...
+    _run(["sh", "-c", f"echo '2000-01-01 00:00:00.000000 UTC' > {inbound / 'timestamp.txt'}"], base, alice,
+         base / "home" / alice)
+    # ... and adds a newer submission whose notebook is a link to a file that never ends.
+    later = exchange / COURSE_ID / "inbound" / f"{alice}+{ASSIGNMENT}+2099-01-01 00:00:00.000000 UTC+x"
+    _run(["sh", "-c", f"mkdir '{later}' && ln -s /dev/zero '{later}/problems.ipynb'"], base, alice,
+         base / "home" / alice)
+    # Bob writes a blank notebook into a folder named for Alice, newer than hers.
+    forged = exchange / COURSE_ID / "inbound" / f"{alice}+{ASSIGNMENT}+2098-01-01 00:00:00.000000 UTC+y"
+    blank = root / "release" / ASSIGNMENT / "problems.ipynb"
+    _run(["sh", "-c", f"mkdir '{forged}' && cp '{blank}' '{forged}/problems.ipynb'"], base, bob, base / "home" / bob)
 
-    _run([*nbg, "collect", ASSIGNMENT], root)
+    out = _run([*course, "collect", "--exchange", "--course", root], REPO)
+    assert f"named for {alice} but written by {bob}" in out, out
+    assert "problems.ipynb: a link, not followed" in out, out
+    assert "left in the exchange: leak.html" in out, out
+    assert "collected 2 submissions" in out, out
+    mine = root / "submitted" / alice / ASSIGNMENT
+    assert not (mine / "leak.html").exists()
+    assert (mine / "problems.ipynb").read_bytes() == (inbound / "problems.ipynb").read_bytes()
+    assert not (mine / "timestamp.txt").read_text().startswith("2000"), "the exchange's change time counts"
     for user in (alice, bob):
-        assert (root / "submitted" / user / ASSIGNMENT / "timestamp.txt").is_file()
+        assert (root / "submitted" / user / ASSIGNMENT / "submission_secret.txt").is_file()
 
     out = _run([*course, "autograde", "--course", root, "--jobs", "2"], REPO)
     assert "autograded 2 of 2" in out, out

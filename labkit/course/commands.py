@@ -3,6 +3,7 @@
     python3 lab.py release            # source/ -> release/ (student version), gradebook, expected data
     python3 lab.py roster CLASS.csv   # class list -> gradebook students + roster.csv
     python3 lab.py collect DOWNLOAD   # an LMS zip or folder -> submitted/ (nothing lost)
+    python3 lab.py collect --exchange # nbgrader's exchange (a JupyterHub) -> submitted/, links not followed
     python3 lab.py autograde          # every submission, protected; not graded ones with the cause
     python3 lab.py formgrader         # Jupyter Lab with nbgrader's formgrader (manual grades)
     python3 lab.py status             # every student: submitted, late, missing, not graded; scores
@@ -26,6 +27,7 @@ import subprocess
 import sys
 
 from labkit.course.course import Course
+from labkit.course.exchange import collect_exchange
 from labkit.course.exports import canvas_csv, grades_csv, moodle_csv
 from labkit.course.grades import Status, status, write_penalties
 from labkit.course.late import LatePenalty
@@ -139,7 +141,12 @@ def cmd_roster(course: Course, args) -> int:
 def cmd_collect(course: Course, args) -> int:
     assignment = course.assignment(args.assignment)
     notebook = course.notebook(assignment, args.notebook)
-    result = collect(course, args.download, assignment, notebook, replace=args.replace)
+    if (args.download is None) == (args.exchange is None):
+        raise ValueError("collect needs an LMS download or --exchange (one of them)")
+    if args.exchange is not None:
+        result = collect_exchange(course, assignment, notebook, args.exchange or None, replace=args.replace)
+    else:
+        result = collect(course, args.download, assignment, notebook, replace=args.replace)
     for p in result.placed:
         print(f"  {clean(p.student, 20):<20} {p.action:<9}<- {p.source}  [{p.reason}]")
     for s in result.skipped:
@@ -249,8 +256,11 @@ def _parser() -> argparse.ArgumentParser:
     add("release", cmd_release, "source/ -> release/: the student version, recorded in the gradebook")
     p = add("roster", cmd_roster, "import a class list (plain CSV, Canvas gradebook or Moodle export)")
     p.add_argument("class_list", help="the class list CSV")
-    p = add("collect", cmd_collect, "an LMS download (zip or folder) -> submitted/")
-    p.add_argument("download", help="the LMS download: a zip, or the folder it was unzipped into")
+    p = add("collect", cmd_collect, "an LMS download (zip or folder), or nbgrader's exchange -> submitted/")
+    p.add_argument("download", nargs="?", help="the LMS download: a zip, or the folder it was unzipped into")
+    p.add_argument("--exchange", nargs="?", const="", default=None, metavar="DIR",
+                   help="collect from nbgrader's exchange instead (a JupyterHub); DIR: its folder "
+                        "(default: c.Exchange.root)")
     p.add_argument("--notebook", default=None, help="the assignment's notebook (default: its only one)")
     p.add_argument("--replace", action="store_true",
                    help="let a notebook whose order cannot be known replace the collected one")

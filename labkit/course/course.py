@@ -66,6 +66,9 @@ class LabCourse(Configurable):
         "Canvas's id of each assignment (the number in its URL, .../assignments/<id>): the Canvas "
         "export's column is '<title> (<id>)', the name Canvas's importer matches; without it Canvas "
         "creates a new column")).tag(config=True)
+    exchange_owner_check = Bool(True, help=(
+        "Collect from nbgrader's exchange only the folders that belong to the student they name "
+        "(off only where the exchange's storage does not keep each user's uid)")).tag(config=True)
     max_notebook_mb = Float(20.0, help="Largest notebook collect reads from a download (MB)").tag(config=True)
     max_download_mb = Float(2000.0, help="Most data collect unpacks from one download (MB)").tag(config=True)
     max_files = Int(20000, help="Most files collect looks at in one download").tag(config=True)

@@ -228,7 +228,7 @@ def _uploader(gd: dict | None) -> str:
     return clean(f"{who} ({ident})" if who and ident else (who or ident or "an unknown uploader"))
 
 
-def _validate(data: bytes, graded: set[str]) -> str | None:
+def check_notebook(data: bytes, graded: set[str]) -> str | None:
     """Why ``data`` is not a notebook of this assignment (None when it is one)."""
     import nbformat  # heavy: over a second (jsonschema); only an upload with notebooks needs it
 
@@ -300,7 +300,7 @@ def read_download(course: Course, src: Path, graded: set[str], names: LmsNames,
             if gd is None:
                 skipped.append(Skipped(m.shown, f"the name fits no download scheme ({', '.join(names.schemes)})"))
                 continue
-            why = _validate(data, graded)
+            why = check_notebook(data, graded)
             if why:
                 skipped.append(Skipped(m.shown, f"{why}; uploaded by {_uploader(gd)}"))
                 continue

@@ -1,0 +1,206 @@
+"""Submissions from nbgrader's exchange (a JupyterHub), read as a stranger's data.
+
+With the exchange, each ``nbgrader submit`` leaves a folder
+``<exchange>/<course id>/inbound/<student>+<assignment>+<time>+<random>/``. The inbound folder
+is writable by every user, so anything may be in it, and ``nbgrader collect`` trusts it more
+than it should: it copies what a link points to (with the instructor's rights: a link to one
+of the instructor's files, or to ``/dev/zero``, which never ends), and it only warns when a
+folder named for one student belongs to another, then takes it as that student's newest.
+
+:func:`collect_exchange` does the same job without that trust:
+
+* a folder counts only when its owner is the student it names (``c.LabCourse.exchange_owner_check``,
+  on by default; off only where the exchange's storage does not keep uids);
+* of each student's folders the newest by the time in its name is taken; no link is followed
+  (the folder and each file are opened with ``O_NOFOLLOW``), only regular files are read,
+  within the same size limit as an LMS download, and the notebook is validated;
+* only the assignment's notebook, its ``timestamp.txt`` and the ``submission_secret.txt`` that
+  nbgrader's feedback release needs are taken; everything else is named and left behind;
+* the submission time is ``timestamp.txt``'s, which the student's own ``nbgrader submit``
+  writes, unless the files changed later than that by more than :data:`CLOCK_SLACK`: then
+  it is the time the system recorded for the change (``st_ctime``, which no user can set
+  back), so a forged early time does not dodge the late policy;
+* the notebook is then placed like an LMS download's (:func:`labkit.course.submissions.place`:
+  the newer one wins, the older one is kept in ``superseded/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import errno
+import os
+import pwd
+import stat
+from pathlib import Path
+
+from jupyter_core.paths import jupyter_config_path
+from traitlets.config import PyFileConfigLoader
+
+from labkit.course.course import Course
+from labkit.course.lms import Collection, check_notebook
+from labkit.course.roster import Roster, usable_id
+from labkit.course.submissions import Candidate, Ledger, Placed, Skipped, place
+from labkit.course.text import clean, parse_timestamp, parse_utc
+
+__all__ = ["collect_exchange", "exchange_root", "DEFAULT_ROOT", "CLOCK_SLACK"]
+
+#: nbgrader's default exchange folder.
+DEFAULT_ROOT = "/srv/nbgrader/exchange"
+#: The files taken from a submission folder besides the notebook, with their size limits (bytes).
+_SMALL_FILES = {"timestamp.txt": 200, "submission_secret.txt": 1000}
+#: How much later than its stated time a submission's files may have changed (the copy itself,
+#: clocks a little apart) before the recorded change time counts instead.
+CLOCK_SLACK = _dt.timedelta(minutes=5)
+_OPEN = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+
+
+def exchange_root(course: Course) -> Path:
+    """The exchange folder: ``c.Exchange.root`` of the course's config, else of the system's
+    Jupyter configs (``/etc/jupyter/nbgrader_config.py``, ...), else nbgrader's default."""
+    root = course.config.Exchange.get("root")
+    if not root:
+        for folder in jupyter_config_path():
+            if (Path(folder) / "nbgrader_config.py").is_file():
+                cfg = PyFileConfigLoader("nbgrader_config.py", path=folder).load_config()
+                root = cfg.Exchange.get("root") or root
+                if root:
+                    break
+    return Path(root or DEFAULT_ROOT)
+
+
+def _read(dir_fd: int, name: str, limit: int) -> tuple[bytes, float] | str:
+    """The bytes of regular file ``name`` in the open folder and its change time (``st_ctime``),
+    or why it was not read."""
+    try:
+        fd = os.open(name, _OPEN, dir_fd=dir_fd)
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        return "a link, not followed" if exc.errno == errno.ELOOP else f"unreadable ({exc.strerror})"
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            return "not a regular file"
+        if info.st_size > limit:
+            return f"{info.st_size / 1e6:.1f} MB, over the limit of {limit / 1e6:.1f} MB"
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            data = fh.read(limit + 1)
+        return (data, info.st_ctime) if len(data) <= limit else "grew past the size limit while read"
+    finally:
+        os.close(fd)
+
+
+def _utc(seconds: float) -> _dt.datetime:
+    return _dt.datetime.fromtimestamp(seconds, _dt.timezone.utc).replace(tzinfo=None)
+
+
+def _folders(inbound: Path, assignment: str, skipped: list[Skipped]) -> dict[str, list[tuple]]:
+    """``student -> [(time, name)]`` of the inbound folders of ``assignment``, newest first."""
+    found: dict[str, list[tuple]] = {}
+    with os.scandir(inbound) as entries:
+        for entry in entries:
+            parts = entry.name.rsplit("+", 3)
+            if len(parts) < 3 or parts[1] != assignment:
+                continue
+            shown = f"inbound/{clean(entry.name, 120)}"
+            if not entry.is_dir(follow_symlinks=False):
+                skipped.append(Skipped(shown, "not a folder (a link or a file): not followed"))
+                continue
+            try:
+                when = parse_utc(parts[2])
+            except (ValueError, OverflowError):
+                skipped.append(Skipped(shown, "no submission time in its name"))
+                continue
+            found.setdefault(parts[0], []).append((when, entry.name))
+    return {s: sorted(v, reverse=True) for s, v in found.items()}
+
+
+def _owner(path: Path) -> str:
+    uid = os.lstat(path).st_uid
+    try:
+        return pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return f"uid {uid}"
+
+
+def collect_exchange(course: Course, assignment: str, notebook: str, root=None,
+                     replace: bool = False) -> Collection:
+    """Collect every student's newest exchange submission of ``assignment`` into ``submitted/``
+    (see the module docstring); ``root``: the exchange folder (default :func:`exchange_root`)."""
+    root = Path(root) if root is not None else exchange_root(course)
+    course_id = course.config.CourseDirectory.get("course_id", "")
+    if not course_id:
+        raise ValueError("the course has no c.CourseDirectory.course_id: the exchange keeps courses by id")
+    inbound = root / course_id / "inbound"
+    if not inbound.is_dir():
+        raise FileNotFoundError(f"{inbound} does not exist: no submissions through the exchange yet "
+                                f"(or the exchange is elsewhere: --exchange DIR)")
+    out = Collection()
+    roster, ledger = Roster.of(course), Ledger(course)
+    graded = course.graded_ids(assignment, notebook)
+    limit = int(course.settings.max_notebook_mb * 1e6)
+    for student, folders in sorted(_folders(inbound, assignment, out.skipped).items()):
+        for when, name in folders:
+            shown = f"inbound/{clean(name, 120)}"
+            result, usable = _take(course, inbound / name, shown, student, when, assignment, notebook, graded,
+                                   limit, roster, ledger, replace)
+            (out.placed if isinstance(result, Placed) else out.skipped).append(result)
+            if usable:
+                break  # the newest usable folder is the student's submission; older ones are older
+    ledger.save()
+    return out
+
+
+def _take(course, folder: Path, shown: str, student: str, when: _dt.datetime, assignment: str, notebook: str,
+          graded: set[str], limit: int, roster: Roster, ledger: Ledger,
+          replace: bool) -> tuple[Placed | Skipped, bool]:
+    """One inbound folder, checked, read without following links and placed; and whether it
+    was usable (False: skipped for what it holds, so an older folder may be taken)."""
+    if not usable_id(student):
+        return Skipped(shown, f"{clean(student)!r} is not a usable student id"), False
+    owner = _owner(folder)
+    if course.settings.exchange_owner_check and owner != student:
+        return Skipped(shown, f"named for {clean(student)} but written by {clean(owner)}: not collected "
+                              "(another account put it there)"), False
+    try:
+        dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError as exc:
+        return Skipped(shown, f"cannot be opened ({exc.strerror})"), False
+    try:
+        got = _read(dir_fd, f"{notebook}.ipynb", limit)
+        small = {n: _read(dir_fd, n, size) for n, size in _SMALL_FILES.items()}
+        others = sorted(set(os.listdir(dir_fd)) - {f"{notebook}.ipynb", *_SMALL_FILES})
+        changed = os.fstat(dir_fd).st_ctime
+    finally:
+        os.close(dir_fd)
+    if isinstance(got, str):
+        return Skipped(shown, f"{notebook}.ipynb: {got}"), False
+    data, nb_changed = got
+    problem = check_notebook(data, graded)
+    if problem:
+        return Skipped(shown, f"{notebook}.ipynb: {problem}"), False
+    stamp = small["timestamp.txt"]
+    stated = parse_timestamp(stamp[0].decode("utf-8", "replace")) if isinstance(stamp, tuple) else None
+    recorded = _utc(max(changed, nb_changed))
+    if stated is not None and recorded - stated <= CLOCK_SLACK:
+        submitted, source = stated, "timestamp.txt"
+    elif stated is not None:
+        submitted, source = recorded, f"the exchange's change time; timestamp.txt says {stated:%Y-%m-%d %H:%M}"
+    else:
+        submitted, source = max(when, recorded), "the exchange's change time (no timestamp.txt)"
+    match = roster.resolve(student_id=student)
+    cand = Candidate(match.student or student, shown, data, "exchange", "owner of the folder", match.rostered,
+                     submitted, source, stated=True)
+    result = place(course, assignment, notebook, cand, ledger, replace)
+    if isinstance(result, Placed):
+        secret = small["submission_secret.txt"]
+        target = course.folder("submitted", cand.student, assignment) / "submission_secret.txt"
+        if isinstance(secret, tuple):
+            target.write_bytes(secret[0])
+        else:
+            target.unlink(missing_ok=True)
+        if others:
+            left = ", ".join(clean(o, 40) for o in others[:5]) + (" ..." if len(others) > 5 else "")
+            result = dataclasses.replace(result, reason=f"{result.reason}; left in the exchange: {left}")
+    return result, True
