@@ -136,6 +136,9 @@ c.LabCourse.canvas_assignment_ids = {}
 # Limits for reading a download (collect never opens archives inside it):
 c.LabCourse.max_notebook_mb = 20.0
 c.LabCourse.max_download_mb = 2000.0
+# `lab.py collect --exchange` (nbgrader's exchange on a JupyterHub) takes a folder only from the
+# account it is named for; turn this off only where the exchange's storage does not keep uids.
+c.LabCourse.exchange_owner_check = True
 
 # Before each autograde run the gradebook is copied to backups/gradebook-<UTC time>.db;
 # this many copies are kept.
