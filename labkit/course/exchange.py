@@ -116,8 +116,7 @@ def _folders(inbound: Path, assignment: str, skipped: list[Skipped]) -> dict[str
     return {s: sorted(v, reverse=True) for s, v in found.items()}
 
 
-def _owner(path: Path) -> str:
-    uid = os.lstat(path).st_uid
+def _owner(uid: int) -> str:
     try:
         return pwd.getpwuid(uid).pw_name
     except KeyError:
@@ -159,15 +158,15 @@ def _take(course, folder: Path, shown: str, student: str, when: _dt.datetime, as
     was usable (False: skipped for what it holds, so an older folder may be taken)."""
     if not usable_id(student):
         return Skipped(shown, f"{clean(student)!r} is not a usable student id"), False
-    owner = _owner(folder)
-    if course.settings.exchange_owner_check and owner != student:
-        return Skipped(shown, f"named for {clean(student)} but written by {clean(owner)}: not collected "
-                              "(another account put it there)"), False
     try:
         dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     except OSError as exc:
         return Skipped(shown, f"cannot be opened ({exc.strerror})"), False
     try:
+        owner = _owner(os.fstat(dir_fd).st_uid)  # of the folder opened, not of whatever the name is now
+        if course.settings.exchange_owner_check and owner != student:
+            return Skipped(shown, f"named for {clean(student)} but written by {clean(owner)}: not collected "
+                                  "(another account put it there)"), False
         got = _read(dir_fd, f"{notebook}.ipynb", limit)
         small = {n: _read(dir_fd, n, size) for n, size in _SMALL_FILES.items()}
         others = sorted(set(os.listdir(dir_fd)) - {f"{notebook}.ipynb", *_SMALL_FILES})
