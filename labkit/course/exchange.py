@@ -30,7 +30,6 @@ import dataclasses
 import datetime as _dt
 import errno
 import os
-import pwd
 import stat
 from pathlib import Path
 
@@ -43,6 +42,11 @@ from labkit.course.roster import Roster, usable_id
 from labkit.course.submissions import Candidate, Ledger, Placed, Skipped, place
 from labkit.course.text import clean, parse_timestamp, parse_utc
 
+try:
+    import pwd
+except ImportError:  # Windows: no Unix accounts, and no exchange (nbgrader's needs them too)
+    pwd = None
+
 __all__ = ["collect_exchange", "exchange_root", "DEFAULT_ROOT", "CLOCK_SLACK"]
 
 #: nbgrader's default exchange folder.
@@ -52,7 +56,8 @@ _SMALL_FILES = {"timestamp.txt": 200, "submission_secret.txt": 1000}
 #: How much later than its stated time a submission's files may have changed (the copy itself,
 #: clocks a little apart) before the recorded change time counts instead.
 CLOCK_SLACK = _dt.timedelta(minutes=5)
-_OPEN = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+_OPEN = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+_OPEN_DIR = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_NOFOLLOW", 0)
 
 
 def exchange_root(course: Course) -> Path:
@@ -117,6 +122,8 @@ def _folders(inbound: Path, assignment: str, skipped: list[Skipped]) -> dict[str
 
 
 def _owner(uid: int) -> str:
+    if pwd is None:
+        return f"uid {uid}"
     try:
         return pwd.getpwuid(uid).pw_name
     except KeyError:
@@ -127,6 +134,9 @@ def collect_exchange(course: Course, assignment: str, notebook: str, root=None,
                      replace: bool = False) -> Collection:
     """Collect every student's newest exchange submission of ``assignment`` into ``submitted/``
     (see the module docstring); ``root``: the exchange folder (default :func:`exchange_root`)."""
+    if pwd is None or not hasattr(os, "O_NOFOLLOW"):
+        raise RuntimeError("nbgrader's exchange needs a Unix system (accounts and permissions); "
+                           "collect from an LMS download instead")
     root = Path(root) if root is not None else exchange_root(course)
     course_id = course.config.CourseDirectory.get("course_id", "")
     if not course_id:
@@ -159,7 +169,7 @@ def _take(course, folder: Path, shown: str, student: str, when: _dt.datetime, as
     if not usable_id(student):
         return Skipped(shown, f"{clean(student)!r} is not a usable student id"), False
     try:
-        dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        dir_fd = os.open(folder, _OPEN_DIR)
     except OSError as exc:
         return Skipped(shown, f"cannot be opened ({exc.strerror})"), False
     try:
