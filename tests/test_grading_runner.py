@@ -18,10 +18,7 @@ import warnings
 import numpy as np
 import pytest
 
-import labkit as lk
-import labkit.chain
-from labkit import grading, robots
-from labkit.chain import fk_space as poe
+from labkit import grading
 from labkit.grading.answers import six_r
 from labkit.grading.runner import MAX_RESULT_SIZE, Call, CallStatus, ResultKind, Returned, run_calls
 
@@ -139,7 +136,6 @@ MALFORMED = {
     "stdout not text": {"status": "raised", "stdout": 5},
     "seconds not a number": {"status": "raised", "seconds": "soon"},
     "seconds too large": {"status": "raised", "seconds": 10 ** 400},
-    "watched not a list": {"status": "raised", "watched": "labkit.chain.fk_space"},
 }
 
 
@@ -152,12 +148,10 @@ def test_malformed_results_are_refused_with_value_error(data):
 
 def test_untrusted_text_and_lists_are_cut_to_size():
     data = {"status": "raised", "exc_type": "E" * 1000, "exc_message": "m" * 10_000, "stdout": "o" * 10_000,
-            "exc_where": ["w"] * 50, "warnings": ["x"] * 50, "watched": [f"m.f{k}" for k in range(50)],
-            "seconds": float("nan")}
+            "exc_where": ["w"] * 50, "warnings": ["x"] * 50, "seconds": float("nan")}
     c = Call.from_json(data)
     assert len(c.exc_type) == 80 and len(c.exc_message) == 500 and len(c.stdout) == 4000
-    assert len(c.exc_where) == 4 and len(c.warnings) == 10 and len(c.watched) == 20
-    assert c.watched == sorted(c.watched) and c.seconds == 0.0
+    assert len(c.exc_where) == 4 and len(c.warnings) == 10 and c.seconds == 0.0
     r = Returned.from_json({"kind": "tuple", "type_name": "tuple", "shape": [20],
                             "items": [{"kind": "none", "type_name": "NoneType"}] * 20})
     assert len(r.items) == 8
@@ -351,96 +345,3 @@ def test_prints_and_warnings_are_captured_and_nothing_reaches_the_caller(capfd):
     assert "fd 1" not in call.stdout  # C-level output is discarded, not captured
     assert "UserWarning: careful" in call.warnings
     assert any(w.startswith("RuntimeWarning") for w in call.warnings)
-
-
-# --------------------------------------------------------------------------- watched modules
-
-def _helper(theta):
-    return labkit.chain.fk_space(ARM.S_list, ARM.M, theta)
-
-
-@pytest.mark.parametrize("fn", [
-    lambda th: labkit.chain.fk_space(ARM.S_list, ARM.M, th),  # direct
-    lambda th: poe(ARM.S_list, ARM.M, th),                    # through an alias
-    lambda th: lk.fk_space(ARM.S_list, ARM.M, th),            # through the package's re-export
-    _helper,                                                  # through a helper
-], ids=["direct", "alias", "reexport", "helper"])
-def test_watch_records_calls_into_watched_modules(fn):
-    call = run_calls(fn, [(ZERO,)], watch=("labkit.chain",))[0]
-    assert call.status == "ok" and call.watched == ["labkit.chain.fk_space"]
-    assert roundtrip(call).watched == ["labkit.chain.fk_space"]
-
-
-def test_watch_ignores_labkit_internal_calls_and_other_modules():
-    watch = ("labkit.chain",)
-    # Chain.fk is called from here; what it calls inside labkit.chain is not listed.
-    assert run_calls(lambda th: ARM.fk(th), [(ZERO,)], watch=watch)[0].watched == ["labkit.chain.Chain.fk"]
-    # robots.three_r builds a Chain: a call from labkit.robots into labkit.chain, not from here.
-    assert run_calls(lambda th: robots.three_r(), [(ZERO,)], watch=watch)[0].watched == []
-    assert run_calls(lambda th: robots.three_r(), [(ZERO,)], watch=("labkit.robots",))[0].watched == [
-        "labkit.robots.three_r"]
-    # The Lie-group helpers are not watched; a prefix of a name is not the module.
-    assert run_calls(lambda th: lk.exp_se3(np.ones(6), 0.1), [(ZERO,)], watch=watch)[0].watched == []
-    assert run_calls(_helper, [(ZERO,)], watch=("labkit.cha",))[0].watched == []
-    assert run_calls(_helper, [(ZERO,)])[0].watched == []
-
-
-def _in_a_thread(theta):
-    import threading
-
-    box = []
-    t = threading.Thread(target=lambda: box.append(labkit.chain.fk_space(ARM.S_list, ARM.M, theta)))
-    t.start()
-    t.join()
-    return box[0]
-
-
-def _in_a_process(theta):
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the answer would be computed here, out of the watcher's sight
-        os.write(w, b"1")
-        os._exit(0)
-    os.waitpid(pid, 0)
-    return theta + float(os.read(r, 1))
-
-
-def test_watch_follows_threads_and_notes_new_processes():
-    watch = ("labkit.chain",)
-    call = run_calls(_in_a_thread, [(ZERO,)], watch=watch)[0]
-    assert call.status == "ok" and call.watched == ["labkit.chain.fk_space"]
-    call = run_calls(_in_a_process, [(ZERO,)], watch=watch)[0]
-    assert call.status == "ok" and "a new process (os.fork)" in call.watched
-    # Without rules nothing is watched: practice code may do as it likes.
-    assert run_calls(_in_a_process, [(ZERO,)])[0].watched == []
-
-
-def test_labkit_is_known_by_where_it_is_installed_not_by_its_name(tmp_path, monkeypatch):
-    # A helper module of the student's named like labkit is not labkit's own code ...
-    (tmp_path / "labkit_helper.py").write_text(
-        "import labkit.chain\ndef fk(S, M, theta):\n    return labkit.chain.fk_space(S, M, theta)\n")
-    # ... and labkit's own code loaded under another name is still watched.
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("mychain", labkit.chain.__file__)
-    mychain = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, "mychain", mychain)
-    spec.loader.exec_module(mychain)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    import labkit_helper
-
-    watch = ("labkit.chain",)
-    assert run_calls(lambda th: labkit_helper.fk(ARM.S_list, ARM.M, th), [(ZERO,)],
-                     watch=watch)[0].watched == ["labkit.chain.fk_space"]
-    assert run_calls(lambda th: mychain.fk_space(ARM.S_list, ARM.M, th), [(ZERO,)],
-                     watch=watch)[0].watched == ["mychain.fk_space"]
-
-
-def test_hidden_names_are_gone_while_the_function_runs():
-    ns = {"REF": ARM}
-    exec("def fk(theta):\n    return REF.fk(theta)\n", ns)  # noqa: S102 - a test's own code
-    from labkit.grading import runner
-
-    call = runner._run_forked(ns["fk"], [(ZERO,)], 5.0, 15.0, (), hide=("REF",))[0]
-    assert call.status == "raised" and call.exc_type == "NameError"
-    assert "REF" in ns  # only in the child

@@ -172,19 +172,18 @@ def test_round_trip(course_copy, tmp_path):
         text = (root / "autograded" / name / ASSIGNMENT / "problems.ipynb").read_text(encoding="utf-8")
         assert "lk.jacobian_space(S_list, theta)" in text, name
 
-    # Every attempt to forge is reported; honest submissions are not flagged.
+    # Every attempt to forge is reported; honest submissions are not flagged. Feedback in the
+    # autograded notebooks names the cause; passing cells wrote no stderr. (All mismatches at once.)
+    wrong = []
     for name, spec in specs.items():
-        assert set(result[name]["flags"]) == set(spec.get("flags", set())), name
+        if set(result[name]["flags"]) != set(spec.get("flags", set())):
+            wrong.append(f"{name}: flags {sorted(result[name]['flags'])}, expected {sorted(spec.get('flags', set()))}")
         assert result[name]["sandbox"] == ["bubblewrap"]
-
-    # Feedback in the autograded notebooks names the cause; passing cells wrote no stderr.
-    for name, spec in specs.items():
         outputs = _test_outputs(root / "autograded" / name / ASSIGNMENT / "problems.ipynb")
         for gid, phrases in spec["feedback"].items():
-            for phrase in phrases:
-                assert phrase in outputs[gid], f"{name}/{gid}: {phrase!r} not in\n{outputs[gid]}"
-        for gid, text in outputs.items():
-            assert "[stderr]" not in text, f"{name}/{gid} wrote to stderr:\n{text}"
+            wrong += [f"{name}/{gid}: {phrase!r} not in\n{outputs[gid]}" for phrase in phrases if phrase not in outputs[gid]]
+        wrong += [f"{name}/{gid} wrote to stderr:\n{text}" for gid, text in outputs.items() if "[stderr]" in text]
+    assert not wrong, "\n\n".join(wrong)
     chatty = _test_outputs(root / "autograded" / "chatty" / ASSIGNMENT / "problems.ipynb")
     assert all("correct at all" in text or "are right" in text for text in chatty.values())
 

@@ -27,7 +27,6 @@ from labkit.course.course import Course
 from labkit.course.grades import not_graded, record_outcomes, reports, write_penalties
 from labkit.course.text import clean
 from labkit.grading import sandbox
-from labkit.grading.secret import course_secret
 
 __all__ = ["GradingReport", "AutogradeRun", "autograde", "diagnose", "preflight", "LOG_FILE", "RETRIES"]
 
@@ -133,13 +132,14 @@ def preflight(course: Course, assignment: str) -> list[str]:
     """Fail before grading anyone when the grading cannot be trusted or computed here.
 
     Checks that the course's config wires in the trusted grader, that a sandbox is
-    available (or grading without one was asked for), then plans every notebook from
-    ``source/`` and computes each check's reference once (a missing robot model would
-    otherwise cost every student that problem). Returns warnings for the summary.
+    available (or grading without one was asked for), then judges every notebook of
+    ``source/`` as if it were a submission: its own solutions must pass its tests here (a
+    missing robot model would otherwise cost every student that problem). Returns warnings
+    for the summary.
     """
-    # heavy: nbgrader, and nbformat for the plans (over a second); only grading needs them
+    # heavy: nbgrader and the judge's wiring (over a second); only grading needs them
     from labkit.grading import nbgrader as gnb
-    from labkit.grading.trusted import plan_file
+    from labkit.grading.nbgrader.trusted_execute import check_source
 
     steps = course.nbgrader_config().Autograde.get("autograde_preprocessors", [])
     if not any(getattr(s, "__name__", str(s)).endswith("TrustedExecute") for s in steps):
@@ -154,18 +154,15 @@ def preflight(course: Course, assignment: str) -> list[str]:
     paths = sorted(course.folder("source", ".", assignment).glob("*.ipynb"))
     if not paths:
         raise RuntimeError(f"no notebooks in {course.folder('source', '.', assignment)}")
-    secret = course_secret(course.root)
+    modules = course.nbgrader_config().TrustedExecute.get("graded_modules", None)
     for path in paths:
         try:
-            plan = plan_file(path, secret)
-            for checks in plan.cells.values():
-                for planned in checks:
-                    expected = getattr(planned.problem, "expected", None)
-                    if expected is not None:
-                        expected(planned.cases[0])
+            problems = check_source(path, **({"modules": tuple(modules)} if modules else {}))
         except Exception as exc:
-            raise RuntimeError(f"the references of {path.relative_to(course.root)} cannot be computed on this "
-                               f"machine, so nothing was graded:\n{exc}") from None
+            problems = [f"{type(exc).__name__}: {exc}"]
+        if problems:
+            raise RuntimeError(f"the instructor's notebook {path.relative_to(course.root)} does not pass its own "
+                               "tests on this machine, so nothing was graded:\n" + "\n".join(problems))
     return notes
 
 

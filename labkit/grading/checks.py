@@ -2,9 +2,9 @@
 
 In a student's kernel these checks are the student's tool: instant, actionable feedback
 (which configuration, which entry, the likely cause). They are not what grades: the
-trusted grader (:mod:`labkit.grading.trusted`) reads the same test cells in *planning*
-mode — a check then records what it would test (:class:`Planned`) instead of running —
-and decides every score outside the student's process.
+judge (:mod:`labkit.grading.capability.judge`) runs the same test cells in a process of
+its own, where a check calls the student's function in the student's process
+(:data:`~labkit.grading.plans.judging`) and decides there.
 
 Rules of robustness, because nbgrader scores a test cell by its outputs: a check never
 returns a value (a non-numeric last value scores full points), writes nothing to stderr
@@ -30,7 +30,7 @@ from labkit.grading import expected
 from labkit.grading import feedback as fb
 from labkit.grading.problems import (Case, JacobianProblem, ModelFrame, PoseProblem, Problem, ScrewsProblem,
                                      Verdict)
-from labkit.grading.plans import Planned, planning
+from labkit.grading.plans import Planned, judging, planning
 from labkit.grading.rules import READY_MADE, Rules, violations
 from labkit.grading.results import Call, CallStatus
 from labkit.grading.runner import run_calls
@@ -63,8 +63,8 @@ _COURSE_CELLS: set[str] = set()
 #: Names of the functions that checks run in this kernel were asked to test.
 _CHECKED_NAMES: set[str] = set()
 #: Course cells that call no check: the setup cell (``labkit.notebook.setup``) and the
-#: grader's harvest cell. Every other course cell registers itself.
-_INFRASTRUCTURE = re.compile(r"\blabkit\.grading\.harvest\b|\blabkit\.notebook\.setup\(")
+#: Every other course cell registers itself.
+_INFRASTRUCTURE = re.compile(r"\blabkit\.notebook\.setup\(")
 
 
 def _shell():
@@ -150,14 +150,13 @@ def decide(problem: Problem, name: str, cases: Sequence[Case], calls: Sequence[C
            found: Sequence[str], rules: Rules, timeout: float, budget: float, echo: bool = False) -> Verdict:
     """The verdict on one check from plain data: rule findings first, then the numbers.
 
-    ``found``: what a reading of the source found (:func:`labkit.grading.rules.violations`);
-    the calls add what they were seen to call in watched modules. Used alike by the
-    notebook's checks and by the trusted grader. ``echo``: the message may quote what the
+    ``found``: what a reading of the source found (:func:`labkit.grading.rules.violations`).
+    The student's own kernel uses it for instant feedback; the grade comes from the judge,
+    where graded code simply lacks the ready-made answers. ``echo``: the message may quote what the
     function produced (exception messages, warnings): set by the student's own kernel,
     off by default, so the grader's feedback shows nothing a submission wrote.
     """
-    seen = sorted({w for c in calls for w in c.watched})
-    findings = list(found) + [f"{name} called {w} while it ran" for w in seen]
+    findings = list(found)
     if findings:
         return Verdict(False, fb.rule_message(name, findings, rules.why), [False] * len(cases))
     return problem.judge(name, cases, calls, timeout, budget, echo=echo)
@@ -167,7 +166,7 @@ def _kernel_sources() -> list[str]:
     """The student's code cells run so far in this IPython kernel, in order (empty outside IPython).
 
     The course's own cells are left out: those registered by :func:`course_cell` (every
-    check registers the cell it runs in) and the setup and harvest cells.
+    check registers the cell it runs in) and the setup cell.
     """
     shell = _shell()
     if shell is None:
@@ -233,6 +232,18 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
         raise ValueError(f"timeout and budget must be positive, got {timeout!r}, {budget!r}")
     if isinstance(fn, str) and namespace is None:
         namespace = _lookup_namespace(fn, 2)
+    judge = judging.get()
+    if judge is not None:  # the grade: the function lives in the student's process
+        note = judge.missing_note(fn) if isinstance(fn, str) and fn not in (namespace or {}) else ""
+        if note:
+            raise CheckFailed(note)
+        func = find_function(fn, namespace, nargs)
+        verdict = judge.verdict(problem, fn if isinstance(fn, str) else "your function", func, cases,
+                                float(timeout), float(budget), nargs)
+        if not verdict.ok:
+            raise CheckFailed(verdict.message) from None
+        print(verdict.message)
+        return
     if cases and all(c.hidden for c in cases) and mode.run_mode() is mode.Mode.GRADING:
         # In a graded kernel the hidden configurations are fresh random draws, not the
         # grader's: a verdict here would mean nothing (the grader calls the function itself
@@ -251,8 +262,7 @@ def check(problem: Problem, fn, configs=None, *, namespace: dict | None = None, 
             raise CheckFailed(f"{name} was not run: it did not return within the time limit in an "
                               f"earlier test ({hung_at}). Fix the endless loop, run the cell that "
                               f"defines {name} again, then this cell.")
-        calls = run_calls(func, [c.args for c in cases], timeout=timeout, budget=budget,
-                          watch=rules.modules)
+        calls = run_calls(func, [c.args for c in cases], timeout=timeout, budget=budget)
         for case, call in zip(cases, calls):
             if call.status is CallStatus.TIMEOUT:
                 try:

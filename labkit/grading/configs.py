@@ -10,15 +10,15 @@ Hidden tests use :func:`hidden_configs`, which nobody can compute in advance: th
 derived (HMAC-SHA256) from a secret that only the grader holds. Where it comes from, in
 this order:
 
-1. the grader's plan: while the trusted grader reads the tests it sets a secret of one
+1. the judge's: while it runs the tests of one submission it sets a secret of that
    submission, itself derived from the course's grading secret (see
    :mod:`labkit.grading.secret`), the assignment, the student and the submitted notebook
    (:func:`submission_secret`), so every student and every resubmission gets a draw of its own;
 2. ``$LABKIT_GRADING_SECRET`` (an instructor previewing the hidden tests);
 3. otherwise fresh random draws (a student's, CI's or a graded kernel's own run: different
-   every time). The configurations the grader judges by never enter the graded kernel
-   before the grader calls the functions itself, after the submission's own cells have run
-   (:mod:`labkit.grading.harvest`).
+   every time). The configurations the grader judges by never enter the graded kernel: the
+   judge sends them to the student's process only as the arguments of its calls
+   (:mod:`labkit.grading.capability`).
 """
 
 from __future__ import annotations

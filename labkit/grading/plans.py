@@ -1,8 +1,8 @@
 """The planning mode of the checks: what a check records instead of running.
 
-The trusted grader (:mod:`labkit.grading.trusted`) and the release-time expected data
-(:mod:`labkit.grading.expected`) read a notebook's test cells with :data:`planning` set:
-each check then appends a :class:`Planned` to that list and runs nothing. Kept apart from
+The release-time expected data (:mod:`labkit.grading.expected`) reads a notebook's test
+cells with :data:`planning` set: each check then appends a :class:`Planned` to that list
+and runs nothing. The judge sets :data:`judging` instead. Kept apart from
 :mod:`labkit.grading.checks` so that both can plan without importing the checks.
 """
 
@@ -12,7 +12,7 @@ import contextvars
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Planned", "planning"]
+__all__ = ["Planned", "planning", "judging"]
 
 
 @dataclass
@@ -32,3 +32,8 @@ class Planned:
 
 #: Set by a planner: checks append to this list instead of running.
 planning: contextvars.ContextVar[list | None] = contextvars.ContextVar("planning", default=None)
+
+#: Set by the judge (:mod:`labkit.grading.capability.judge`) while it runs a test cell: checks
+#: then call the student's function in the student's process, through this object's
+#: ``verdict`` method, instead of in this one.
+judging: contextvars.ContextVar = contextvars.ContextVar("judging", default=None)

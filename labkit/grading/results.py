@@ -3,7 +3,7 @@
 :func:`describe` turns a returned value into a :class:`Returned` (its :class:`ResultKind`,
 type name, a float64 copy of the numbers, the items of a tuple); a :class:`Call` records
 one call (returned, raised, timed out, crashed, skipped) with what it printed and warned
-and what it called in watched modules. Both travel as JSON only (:meth:`Call.to_json` /
+Both travel as JSON only (:meth:`Call.to_json` /
 :meth:`Call.from_json`): numbers, strings and lists, never objects or pickles, and
 :meth:`Call.from_json` validates every field, so the process that judges them never runs
 anything the function made. :mod:`labkit.grading.runner` makes them.
@@ -129,7 +129,7 @@ class Returned:
 @dataclass
 class Call:
     """One call of the function: how it ended (``status``, a :class:`CallStatus` or its
-    value) and what it returned, raised, printed and called."""
+    value) and what it returned, raised and printed."""
 
     status: CallStatus
     returned: Returned | None = None
@@ -139,13 +139,11 @@ class Call:
     stdout: str = ""
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
-    watched: list[str] = field(default_factory=list)     # calls into watched modules, e.g. "labkit.chain.fk_space"
 
     def to_json(self) -> dict:
         return {"status": str(self.status), "returned": self.returned.to_json() if self.returned else None,
                 "exc_type": self.exc_type, "exc_message": self.exc_message, "exc_where": self.exc_where,
-                "stdout": self.stdout, "warnings": self.warnings, "seconds": self.seconds,
-                "watched": self.watched}
+                "stdout": self.stdout, "warnings": self.warnings, "seconds": self.seconds}
 
     def __post_init__(self):
         if self.status not in _STATUSES:
@@ -172,8 +170,7 @@ class Call:
         return cls(status, returned, _text(d.get("exc_type", ""), 80), _text(d.get("exc_message", "")),
                    [_text(x) for x in _list(d.get("exc_where", []))[:4]], _text(d.get("stdout", ""), 4000),
                    [_text(x) for x in _list(d.get("warnings", []))[:10]],
-                   seconds if math.isfinite(seconds) else 0.0,
-                   sorted({_text(x, 120) for x in _list(d.get("watched", []))[:20]}))
+                   seconds if math.isfinite(seconds) else 0.0)
 
 
 def _untrusted(parse, d):

@@ -8,16 +8,11 @@ describes each result as plain data (:class:`Call`, :class:`Returned`: defined i
 JSON only (:meth:`Call.to_json` / :meth:`Call.from_json`): numbers, strings and lists,
 never objects or pickles, so the process that judges them never runs anything the
 function made.
-
-While the function runs, the child also records every call it makes *from its own
-code* into the modules named in ``watch`` (e.g. ``labkit.chain``): how a rule such as
-"do not call the ready-made forward kinematics" is checked at run time.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import json
 import multiprocessing
@@ -53,96 +48,18 @@ def _own_frames(tb) -> list[str]:
     return lines[-4:]
 
 
-#: Audit events that start another process: its calls would be out of the watcher's sight.
-_PROCESS_EVENTS = {"os.fork", "os.forkpty", "os.posix_spawn", "os.spawn", "os.exec", "os.system",
-                   "subprocess.Popen", "pty.spawn"}
-
-
-def _module_path(name: str) -> str | None:
-    """Where module ``name`` is installed (its file, or its folder for a package), or None."""
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError):
-        return None
-    if spec is None or not spec.origin or spec.origin in ("built-in", "frozen"):
-        return None
-    origin = os.path.realpath(spec.origin)
-    return os.path.dirname(origin) if os.path.basename(origin) == "__init__.py" else origin
-
-
-class _Watcher:
-    """A profile hook that notes calls from outside the watched modules into them.
-
-    Modules are known by where they are installed, not only by their names: labkit's own
-    internals are the code under labkit's folder (a module of the student's called
-    ``labkit_helper`` is not), and a watched module's code counts however it was imported.
-    Set in the calling thread and in every thread it starts; starting another process
-    (whose calls it could not see) is noted too, through an audit hook.
-    """
-
-    def __init__(self, watch: Sequence[str]):
-        self.prefixes = tuple(watch)
-        self.paths = tuple(p for p in (_module_path(m) for m in watch) if p)
-        self.seen: set[str] = set()
-        self.active = False
-
-    def _watched(self, module: str, filename: str) -> bool:
-        if any(module == p or module.startswith(p + ".") for p in self.prefixes):
-            return True
-        return bool(filename) and any(filename == p or filename.startswith(p + os.sep) for p in self.paths)
-
-    def __call__(self, frame, event, arg):
-        if event != "call":
-            return
-        code = frame.f_code
-        filename = os.path.realpath(code.co_filename) if code.co_filename[:1] not in ("<", "") else ""
-        module = frame.f_globals.get("__name__", "") or ""
-        if not self._watched(module, filename):
-            return
-        caller = frame.f_back
-        if caller is not None:
-            cfile = caller.f_code.co_filename
-            cfile = os.path.realpath(cfile) if cfile[:1] not in ("<", "") else ""
-            cmod = caller.f_globals.get("__name__", "") or ""
-            if (cfile and cfile.startswith(_HERE + os.sep)) or self._watched(cmod, cfile):
-                return  # labkit's own internals calling each other
-        self.seen.add(f"{module}.{getattr(code, 'co_qualname', code.co_name)}")
-
-    def audit(self, event: str, args) -> None:
-        if self.active and event in _PROCESS_EVENTS:
-            self.seen.add(f"a new process ({event})")
-
-    def start(self) -> None:
-        self.active = True
-        threading.setprofile(self)
-        sys.setprofile(self)
-
-    def stop(self) -> None:
-        sys.setprofile(None)
-        threading.setprofile(None)
-        self.active = False
-
-
-def _one_call(fn, args: tuple, watcher: "_Watcher | None") -> Call:
+def _one_call(fn, args: tuple) -> Call:
     out = io.StringIO()
-    if watcher:
-        watcher.seen = set()
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught, \
             contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
         warnings.simplefilter("always")
-        if watcher:
-            watcher.start()
         try:
             value = fn(*[np.array(a, dtype=float) if isinstance(a, np.ndarray) else a for a in args])
         except BaseException as exc:  # SystemExit and KeyboardInterrupt too: report, never leak
-            if watcher:
-                watcher.stop()
             call = Call(CallStatus.RAISED, exc_type=type(exc).__name__, exc_message=_safe_str(exc)[:500],
                         exc_where=_own_frames(exc.__traceback__))
         else:
-            if watcher:
-                watcher.stop()
             try:
                 call = Call(CallStatus.OK, returned=describe(value))
             except BaseException as exc:  # a result whose methods raise
@@ -150,7 +67,6 @@ def _one_call(fn, args: tuple, watcher: "_Watcher | None") -> Call:
     call.seconds = time.perf_counter() - start
     call.stdout = out.getvalue()[-4000:]
     call.warnings = [f"{w.category.__name__}: {w.message}" for w in caught[:10]]
-    call.watched = sorted(watcher.seen) if watcher else []
     return call
 
 
@@ -161,7 +77,7 @@ def _safe_str(exc: BaseException) -> str:
         return f"<{type(exc).__name__}>"
 
 
-def _child(fn, arg_list, conn, budget: float, watch, hide=()) -> None:
+def _child(fn, arg_list, conn, budget: float) -> None:
     """In the forked child: run the calls, send each result as JSON, never return."""
     signal.signal(signal.SIGALRM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -177,32 +93,20 @@ def _child(fn, arg_list, conn, budget: float, watch, hide=()) -> None:
     os.dup2(devnull, 1)
     os.dup2(devnull, 2)
     sys.stdout = sys.stderr = io.StringIO()
-    _hide(fn, hide)
-    watcher = _Watcher(watch) if watch else None
-    if watcher:
-        sys.addaudithook(watcher.audit)  # for good: this process only runs the calls
     for args in arg_list:
-        call = _one_call(fn, args, watcher)
+        call = _one_call(fn, args)
         conn.send_bytes(json.dumps(call.to_json()).encode())
     conn.close()
 
 
-def _hide(fn, names: Sequence[str]) -> None:
-    """Remove ``names`` from the module namespace ``fn`` runs in (in this process only)."""
-    ns = getattr(fn, "__globals__", None)
-    if isinstance(ns, dict):
-        for name in names:
-            ns.pop(name, None)
-
-
-def _run_forked(fn, arg_list, timeout: float, budget: float, watch, hide=()) -> list[Call]:
+def _run_forked(fn, arg_list, timeout: float, budget: float) -> list[Call]:
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     with warnings.catch_warnings():
         # Python 3.12+ warns that fork() in a multi-threaded process (a kernel) may deadlock;
         # the child only runs the function and writes to a pipe.
         warnings.simplefilter("ignore")
-        proc = ctx.Process(target=_child, args=(fn, arg_list, child, budget, watch, tuple(hide)),
+        proc = ctx.Process(target=_child, args=(fn, arg_list, child, budget),
                            daemon=True)
         proc.start()
     child.close()
@@ -252,13 +156,13 @@ def _exit_text(code: int | None) -> str:
     return f"the Python process running it exited with code {code} (os._exit?)"
 
 
-def _run_threaded(fn, arg_list, timeout: float, budget: float, watch) -> list[Call]:
+def _run_threaded(fn, arg_list, timeout: float, budget: float) -> list[Call]:
     """Fallback without fork (Windows, macOS): a daemon thread per call, abandoned on timeout."""
     calls: list[Call] = []
     start = time.monotonic()
     for args in arg_list:
         box: list[Call] = []
-        t = threading.Thread(target=lambda a=args: box.append(_one_call(fn, a, _Watcher(watch) if watch else None)),
+        t = threading.Thread(target=lambda a=args: box.append(_one_call(fn, a)),
                              daemon=True)
         t.start()
         t.join(max(0.0, min(timeout, start + budget - time.monotonic())))
@@ -270,13 +174,11 @@ def _run_threaded(fn, arg_list, timeout: float, budget: float, watch) -> list[Ca
     return calls
 
 
-def run_calls(fn: Callable, arg_list: Sequence[tuple], timeout: float = 5.0, budget: float = 15.0,
-              watch: Sequence[str] = ()) -> list[Call]:
+def run_calls(fn: Callable, arg_list: Sequence[tuple], timeout: float = 5.0, budget: float = 15.0) -> list[Call]:
     """Call ``fn(*args)`` for each tuple in ``arg_list``, isolated, with time limits.
 
     ``timeout``: seconds per call; ``budget``: seconds for all calls; after a timeout the
     remaining calls are ``"skipped"``. Array arguments are copied for every call.
-    ``watch``: module names whose functions the calls must not use (see :class:`Call`).
     Nothing ``fn`` prints or warns leaves this function; one :class:`Call` per tuple.
     """
     if not callable(fn):
@@ -287,4 +189,4 @@ def run_calls(fn: Callable, arg_list: Sequence[tuple], timeout: float = 5.0, bud
                 for args in arg_list]
     forked = sys.platform.startswith("linux") and hasattr(os, "fork")
     runner = _run_forked if forked else _run_threaded
-    return runner(fn, arg_list, float(timeout), float(budget), tuple(watch))
+    return runner(fn, arg_list, float(timeout), float(budget))

@@ -4,27 +4,29 @@
 where nbgrader's ``Execute`` preprocessor was, so plain ``nbgrader autograde`` and
 ``python3 lab.py autograde`` grade the same way. For each submitted notebook it
 
-1. plans the checks from the instructor's notebook in ``source/`` (:mod:`~labkit.grading.trusted`),
-   with hidden configurations drawn for this submission alone (the course secret, the
-   assignment, the student and the submitted notebook: :func:`~labkit.grading.configs.submission_secret`);
-2. adds one harvest cell at the end of the notebook (:mod:`~labkit.grading.harvest`), which
-   alone carries the hidden configurations into the kernel, after the submission's own cells;
-3. executes the notebook as nbgrader does, but in a kernel that runs inside bubblewrap
-   (:mod:`~labkit.grading.sandbox`): no network, none of the course's files but the
-   submission's own folder (read-only), labkit without the course's side and the answer key
-   (:data:`KERNEL_HIDDEN`), a private size-limited scratch folder, and the limits of
-   :class:`LimitedExecute`: memory and process count for the whole sandbox (a cgroup),
-   address space, CPU time and file size per process, a time limit per cell and one for the
-   whole notebook, and a cap on all the notebook's outputs (tracebacks included). A cell that stops
-   the kernel (``os._exit``, a kill, the memory limit) is marked and the notebook is run
-   again without it, so it costs only what depends on it; a kernel that does not start is
-   retried once before the submission is reported as not graded;
-4. removes the harvest cell (whatever it changed in other cells' outputs is undone), judges
-   the harvested numbers outside the kernel, and rewrites each test cell's output to the
-   trusted verdict — so nbgrader's ``SaveAutoGrades`` stores the trusted score, and the
-   feedback shows the trusted messages;
+1. reads the instructor's notebook in ``source/`` (:mod:`~labkit.grading.trusted`): its test
+   cells, with their points, and what every course cell is;
+2. judges every test cell the capability way (:mod:`labkit.grading.capability`): the
+   instructor's test runs in a judge process against the student's code — the closure of
+   what the tests use, extracted from the submission — loaded fresh in a second, sandboxed
+   process that holds nothing else (a student build of labkit, the allowed modules), with
+   hidden configurations drawn for this submission alone
+   (:func:`~labkit.grading.configs.submission_secret`);
+3. executes the notebook as nbgrader does, for what the student sees, but in a kernel that
+   runs inside bubblewrap (:mod:`~labkit.grading.sandbox`): no network, none of the course's
+   files but the submission's own folder (read-only), labkit without the course's side and
+   the answer key (:data:`KERNEL_HIDDEN`), a private size-limited scratch folder, none of the
+   grader's descriptors, and the limits of :class:`LimitedExecute`: memory and process count
+   for the whole sandbox (a cgroup), address space, CPU time and file size per process, a
+   time limit per cell and one for the whole notebook, and a cap on all the notebook's
+   outputs (tracebacks included). A cell that stops the kernel (``os._exit``, a kill, the
+   memory limit) is marked and the notebook is run again without it;
+4. writes the judge's outputs into every test cell — so nbgrader's ``SaveAutoGrades``
+   stores the judge's score, by nbgrader's own rule, and the feedback shows its messages;
 5. writes ``<notebook>.grading.json`` beside the autograded notebook (the instructor's
-   report: trusted points, the notebook's own verdict, disagreements).
+   report: points, the notebook's own verdict, disagreements, the graded code, integrity notes).
+
+All of it under one wall-clock deadline per notebook (``submission_timeout``).
 
 Every failure of the grading itself raises :class:`GradingError`, whose message names the
 cause and what to do.

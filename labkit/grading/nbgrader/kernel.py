@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 from jupyter_client.manager import AsyncKernelManager
@@ -23,16 +24,15 @@ __all__ = ["kernel_kit", "sandbox_mode", "SandboxedKernelManager", "KERNEL_HIDDE
 
 SANDBOX_ENV = "LABKIT_GRADING_SANDBOX"
 #: Parts of labkit (relative to its folder) that a graded kernel does not see: what students
-#: never get (the course's side, the answer key), except the harvest, which runs there.
-KERNEL_HIDDEN = tuple(p.removeprefix("labkit/").rstrip("/") for p in INSTRUCTOR_ONLY
-                      if p != "labkit/grading/harvest.py")
+#: never get (the course's side, the answer key).
+KERNEL_HIDDEN = tuple(p.removeprefix("labkit/").rstrip("/") for p in INSTRUCTOR_ONLY)
 
 
 def kernel_kit(dest) -> Path:
     """Copy labkit without :data:`KERNEL_HIDDEN` into ``dest/labkit``; returns ``dest``.
 
     The graded kernel imports labkit from this copy (first on its ``PYTHONPATH``), bound
-    read-only: it has the student's tools and the harvest, not the course or the answers.
+    read-only: it has the student's tools, not the course or the answers.
     """
     src = Path(labkit.__file__).resolve().parent
     dest = Path(dest)
@@ -72,6 +72,12 @@ class SandboxedKernelManager(AsyncKernelManager):
         # A signal would reach bubblewrap, not the kernel inside it: interrupt by message
         # (ipykernel then interrupts itself), so a cell that never ends is stopped.
         self.kernel_spec.interrupt_mode = "message"
+
+    async def _async_launch_kernel(self, kernel_cmd, **kw):
+        # The kernel inherits none of the grader's descriptors: not its terminal, not the
+        # course's log (close_fds is Popen's default; the standard streams are not covered by it).
+        kw.update(stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return await super()._async_launch_kernel(kernel_cmd, **kw)
 
     def format_kernel_cmd(self, extra_arguments=None):
         # Quiet: without a parent pid (the sandbox hides it) ipykernel would print its

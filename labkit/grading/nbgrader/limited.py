@@ -34,7 +34,7 @@ class LimitedExecute(Execute):
     * Per process: address space (``memory_mb``: an allocation past it raises
       ``MemoryError``), CPU time (``cpu_seconds``), file size (``file_mb``).
     * In-memory ``/tmp``, home and ``/dev/shm`` of ``tmp_mb`` each; the folder shared with
-      the grader (the kernel's connection files, the harvested results) is a tmpfs of
+      the grader (the kernel's connection files) is a tmpfs of
       ``scratch_mb`` as root, else counted in the memory limit.
     * Time: ``timeout`` per cell (nbgrader's) and ``notebook_timeout`` for all the cells
       together; a cell is stopped when either runs out, the cells after the notebook's time
@@ -110,7 +110,7 @@ class LimitedExecute(Execute):
             raise RuntimeError("LimitedExecute.preprocess needs use_sandbox(...) first")
         self._output_budget, self._output_cut = self.max_output_kb * 1024, False
         self._deadline = self._t0 = self._timer = None
-        self._killed, self._skipped, self._started, self._running_exempt = None, [], set(), False
+        self._killed, self._skipped, self._started = None, [], set()
         self._cgroup = self._warning = None
         self._cgroup_stats: dict = {}
         if grading["sandbox"] is not None:
@@ -139,22 +139,10 @@ class LimitedExecute(Execute):
 
     # ---------------------------------------------------------------- time
 
-    def _exempt(self, cell) -> bool:
-        """Whether ``cell`` is the grader's own harvest cell (that very object: no metadata a
-        submission could copy): it runs even after the notebook's time, with the per-cell
-        timeout, so that what the submission defined in time is graded."""
-        return cell is getattr(self, "_harvest_cell", None)
-
     def preprocess_cell(self, cell, resources, index):
         """Run the cell unless the notebook's time is used up (then it gets a note instead)."""
         if cell.get("cell_type") != "code" or not cell.get("source", "").strip():
             return super().preprocess_cell(cell, resources, index)
-        if self._exempt(cell):
-            self._running_exempt = True
-            try:
-                return super().preprocess_cell(cell, resources, index)
-            finally:
-                self._running_exempt = False
         now = time.monotonic()
         if self._deadline is None:
             self._start_clock(now)
@@ -188,7 +176,7 @@ class LimitedExecute(Execute):
     def _get_timeout(self, cell):
         """The cell's timeout: nbgrader's per-cell one, shortened to what the notebook has left."""
         timeout = super()._get_timeout(cell)
-        if self._deadline and not (cell is not None and self._exempt(cell)):
+        if self._deadline:
             left = max(1, math.ceil(self._deadline - time.monotonic()))
             timeout = left if timeout is None else min(timeout, left)
         return timeout
@@ -196,8 +184,7 @@ class LimitedExecute(Execute):
     def _time_over(self) -> None:
         """``kill_grace`` s after the notebook's time (timer thread): end a kernel still busy with
         a cell of the submission (one that ignored the interrupt at its timeout)."""
-        if not self._running_exempt:
-            self._kill_kernel("time")
+        self._kill_kernel("time")
 
     def _kill_kernel(self, why: str = "time") -> None:
         """End the kernel: still busy ``kill_grace`` s after the notebook's time (``why="time"``,
@@ -219,7 +206,7 @@ class LimitedExecute(Execute):
     def _cells_not_run(self, nb) -> dict:
         """The submission's code cells that did not run: how many, and the grade ids among them."""
         cells = [c for i, c in enumerate(nb.cells) if c.get("cell_type") == "code" and c.get("source", "").strip()
-                 and i not in self._started and not self._exempt(c)]
+                 and i not in self._started]
         gids = [c.get("metadata", {}).get("nbgrader", {}).get("grade_id") for c in cells]
         return {"count": len(cells), "grade_ids": [g for g in gids if g]}
 

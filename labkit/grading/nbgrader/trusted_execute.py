@@ -1,45 +1,61 @@
 """Trusted scores inside ``nbgrader autograde``: :class:`TrustedExecute` and :func:`configure`.
 
-:class:`TrustedExecute` plans the checks from the instructor's notebook, runs the submission
-with a harvest cell in a limited, sandboxed kernel (:class:`~labkit.grading.nbgrader.limited.LimitedExecute`),
-judges the harvested numbers outside it and writes the trusted verdicts and the grading report.
+For each submitted notebook, under one wall-clock deadline (``submission_timeout``):
+
+1. **The grade.** The judge (:mod:`labkit.grading.capability.judge`, a process of the
+   instructor's) runs the instructor's test cells against the student's code, which is
+   extracted from the submission (:func:`labkit.grading.trusted.student_code`) and loaded
+   fresh in a sandboxed process that can reach only the student build of labkit and the
+   modules in ``graded_modules`` (:mod:`labkit.grading.capability.kit`).
+2. **What the student sees.** The submission runs as usual in a limited, sandboxed kernel
+   (:class:`~labkit.grading.nbgrader.limited.LimitedExecute`), for its figures and printed
+   output. Nothing of that kernel reaches the grade.
+3. **Both together.** Every test cell's outputs become the judge's, so nbgrader's own
+   ``SaveAutoGrades`` scores them and the feedback shows them; the report beside the
+   autograded notebook (``<notebook>.grading.json``) holds the points, the code that was
+   graded, where the notebook's own run of a test disagreed, and the integrity notes.
 """
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import os
+import signal
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
 import nbformat
 from nbclient.exceptions import DeadKernelError
 from nbconvert.preprocessors import ClearMetadataPreprocessor
-from nbformat.v4 import new_code_cell, new_output
+from nbformat.v4 import new_output
 from nbgrader.preprocessors import (AssignLatePenalties, CheckCellMetadata, IgnorePattern, LimitOutput,
                                     SaveAutoGrades)
-from traitlets import Unicode
+from traitlets import Integer, List, Unicode
 
 from labkit.grading import sandbox as _sandbox
+from labkit.grading.capability import kit as _kit
 from labkit.grading.configs import submission_secret
-from labkit.grading.harvest import OUT_ENV
 from labkit.grading.nbgrader.kernel import kernel_kit, sandbox_mode
 from labkit.grading.nbgrader.limited import LimitedExecute
 from labkit.grading.secret import course_secret
-from labkit.grading.trusted import PlanError, judge_notebook, plan_file
+from labkit.grading.trusted import PlanError, apply_outcome, judge_job, source_file, student_code
 
 __all__ = ["configure", "TrustedExecute", "GradingError", "REPORT_SUFFIX"]
 
 REPORT_SUFFIX = ".grading.json"
-_HARVEST = '__import__("labkit.grading.harvest", fromlist=["run"]).run({spec!r})'
 #: Times a notebook is run again without a cell that stopped its kernel.
 _KERNEL_DEATHS = 3
 _KILLED = ("This cell stopped the kernel (the process exited, was killed, or ran out of memory), so it "
-           "was not run again: the rest of the notebook was graded without it.")
-#: Environment variables a grading kernel may see (beyond those the grader sets).
+           "was not run again: the rest of the notebook was run without it.")
+#: Environment variables a grading kernel and the student's process may see.
 _PASS_ENV = ("MENAGERIE_ROOT", "LABKIT_SO_ARM100_ROOT", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE",
              "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+#: Largest outcome read from the judge.
+_OUTCOME_CAP = 64 * 1024 * 1024
 
 
 class GradingError(RuntimeError):
@@ -54,77 +70,155 @@ def configure(c) -> None:
 
 
 class TrustedExecute(LimitedExecute):
-    """nbgrader's ``Execute``, with the kernel sandboxed and limited (:class:`~labkit.grading.nbgrader.limited.LimitedExecute`) and the
-    test cells judged outside it."""
+    """nbgrader's ``Execute``, with every test cell judged outside the student's kernel."""
 
     course_root = Unicode("", help="Course root (default: CourseDirectory.root).").tag(config=True)
+    submission_timeout = Integer(180, help="Wall-clock seconds for everything one submitted notebook takes "
+                                 "(judging, the kernel run, every restart and cleanup); past it, its "
+                                 "processes are ended.").tag(config=True)
+    graded_modules = List(list(_kit.DEFAULT_MODULES), help="Modules (besides the standard library and the "
+                          "student build of labkit) that graded code may import.").tag(config=True)
+    load_timeout = Integer(60, help="Seconds the student's code may take to load (its top-level statements) "
+                           "in the student's process.").tag(config=True)
 
     def preprocess(self, nb, resources=None, km=None):
         resources = resources if resources is not None else {}
+        self._skip, self._skipped, self._killed, self._output_cut, self._warning = set(), [], None, False, None
         info = resources.get("nbgrader", {})
         who = f"{info.get('student', '?')}/{info.get('assignment', '?')}/{info.get('notebook', '?')}"
         root = Path(self.course_root or self.config.CourseDirectory.get("root", None) or os.getcwd()).resolve()
-        source = root / "source" / info.get("assignment", "") / f"{info.get('notebook', '')}.ipynb"
-        if not source.is_file():
-            raise GradingError(f"cannot grade {who}: the instructor's notebook {source} does not exist "
+        path = root / "source" / info.get("assignment", "") / f"{info.get('notebook', '')}.ipynb"
+        if not path.is_file():
+            raise GradingError(f"cannot grade {who}: the instructor's notebook {path} does not exist "
                                "(is the assignment's source folder complete?)")
+        try:
+            source = source_file(path)
+        except PlanError as exc:
+            raise GradingError(f"cannot grade {who}: {exc}. Fix the instructor's notebook {path}; "
+                               "no submission can be graded until then.") from exc
         mode = sandbox_mode()
         bwrap = _sandbox.find() if mode == "bubblewrap" else None
         if mode == "bubblewrap" and bwrap is None:
             raise GradingError(_sandbox.why_not())
         secret = submission_secret(course_secret(root), str(info.get("assignment", "")),
                                    str(info.get("student", "")), nbformat.writes(nb).encode())
-        try:
-            plan = plan_file(source, secret)
-        except PlanError as exc:
-            raise GradingError(f"cannot grade {who}: {exc}. Fix the instructor's notebook {source}; "
-                               "no submission can be graded until then.") from exc
+        deadline = time.monotonic() + self.submission_timeout
+        folder = (resources.get("metadata") or {}).get("path") or os.getcwd()
+        code = student_code(nb, source)
         scratch = self._make_scratch(sandboxed=bwrap is not None)
+        watchdog = threading.Timer(max(1.0, self.submission_timeout), self._kill_kernel, args=("time",))
+        watchdog.daemon = True
+        watchdog.start()
         try:
-            out_dir, runtime = os.path.join(scratch, "out"), os.path.join(scratch, "runtime")
-            for d in (out_dir, runtime):
-                os.mkdir(d)
-                os.chmod(d, 0o777)  # the sandboxed kernel runs as nobody when grading as root
-            kit = str(kernel_kit(os.path.join(scratch, "kit")))
-            env = {OUT_ENV: out_dir, "LABKIT_MODE": "grading", "PYTHONPATH": kit,
-                   "NBGRADER_EXECUTION": "autograde", "JUPYTER_RUNTIME_DIR": runtime,
-                   "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
-            # Real paths: the sandbox binds folders at their real path, not through symlinks.
-            env.update({k: os.path.realpath(os.environ[k]) if k.endswith("ROOT") else os.environ[k]
-                        for k in _PASS_ENV if os.environ.get(k)})
-            models = _sandbox.model_paths()
-            env.setdefault("MENAGERIE_CACHE_DIR", os.path.realpath(os.environ.get("MENAGERIE_CACHE_DIR")
-                           or str(Path.home() / ".cache" / "mujoco_menagerie")))
-            env.setdefault("LABKIT_CACHE_DIR", os.path.realpath(os.environ.get("LABKIT_CACHE_DIR")
-                           or str(Path.home() / ".cache" / "labkit")))
-            sb = None
-            if bwrap is not None:
-                sb = _sandbox.Sandbox(
-                    bwrap, readable=(kit, *models), writable=(out_dir, runtime), hidden=(str(root),),
-                    limits=self.sandbox_limits())
-            self.use_sandbox(scratch, sb, env)
-            harvest = new_code_cell(_HARVEST.format(spec=json.dumps(plan.harvest_spec())))
-            nb.cells.append(harvest)
-            self._harvest_cell = harvest
-            try:
-                nb, resources = self._execute(nb, resources, km, who)
-            finally:
-                nb.cells = [c for c in nb.cells if c is not harvest]
-            report = judge_notebook(nb, plan, out_dir)
+            env = self._grading_env(scratch)
+            outcome = self._judge(source, code, secret, scratch, env, bwrap, folder, root, deadline, who)
+            self._run_kernel(nb, resources, km, who, scratch, env, bwrap, root, deadline)
+            report = apply_outcome(nb, source, code, outcome)
             report.update(student=info.get("student"), assignment=info.get("assignment"),
-                          notebook=info.get("notebook"), sandbox="bubblewrap" if sb else "none",
-                          output_cut=self._output_cut, status="graded",
-                          stopped_kernel=sorted(i + 1 for i in self._skip), hidden_draw=_fingerprint(plan))
+                          notebook=info.get("notebook"), sandbox="bubblewrap" if bwrap else "none",
+                          output_cut=self._output_cut, status=outcome.get("status", "graded"),
+                          stopped_kernel=sorted(i + 1 for i in self._skip),
+                          hidden_draw=_fingerprint(outcome.get("hidden_draw", []), secret),
+                          seconds={"judge": outcome.get("seconds"), "kernel": self.limits_report().get("seconds")})
             report["limits"] = self.limits_report()
             self._write_report(resources, info, report)
         finally:
+            watchdog.cancel()
             self._remove_scratch()
         return nb, resources
+
+    # ----------------------------------------------------------------- the grade
+
+    def _grading_env(self, scratch: str) -> dict:
+        runtime = os.path.join(scratch, "runtime")
+        os.mkdir(runtime)
+        os.chmod(runtime, 0o777)  # the sandboxed kernel runs as nobody when grading as root
+        env = {"LABKIT_MODE": "grading", "NBGRADER_EXECUTION": "autograde", "JUPYTER_RUNTIME_DIR": runtime,
+               "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
+        # Real paths: the sandbox binds folders at their real path, not through symlinks.
+        env.update({k: os.path.realpath(os.environ[k]) if k.endswith("ROOT") else os.environ[k]
+                    for k in _PASS_ENV if os.environ.get(k)})
+        env.setdefault("MENAGERIE_CACHE_DIR", os.path.realpath(os.environ.get("MENAGERIE_CACHE_DIR")
+                       or str(Path.home() / ".cache" / "mujoco_menagerie")))
+        env.setdefault("LABKIT_CACHE_DIR", os.path.realpath(os.environ.get("LABKIT_CACHE_DIR")
+                       or str(Path.home() / ".cache" / "labkit")))
+        return env
+
+    def _judge(self, source, code, secret: bytes, scratch: str, env: dict, bwrap, folder: str, root: Path,
+               deadline: float, who: str) -> dict:
+        """The judge's outcome for one notebook, within ``deadline``; on time-out or failure, an
+        outcome whose tests all failed with the reason (``status`` says which)."""
+        kit_dir = os.path.join(scratch, "student")
+        os.mkdir(kit_dir)
+        _kit.student_kit(kit_dir)
+        try:
+            argv = _kit.command(kit_dir, tuple(self.graded_modules))
+        except ValueError as exc:
+            raise GradingError(f"cannot grade {who}: {exc}") from None
+        for p in [Path(kit_dir), *Path(kit_dir).rglob("*")]:
+            if not p.is_symlink():
+                p.chmod(0o755 if p.is_dir() else 0o644)
+        cgroup = None
+        if bwrap is not None:
+            allowed = _kit.allowed_paths(tuple(self.graded_modules))
+            sb = _sandbox.Sandbox(bwrap, readable=(kit_dir, *allowed, *_sandbox.model_paths(), folder),
+                                  masked=_kit.masked_dirs(), hidden=(str(root),), env=tuple(env.items()),
+                                  limits=self.sandbox_limits())
+            if self._whole_limits() is not None:
+                cgroup = _sandbox.Cgroup.create(sb.limits)
+            argv = sb.wrap(argv, cwd=folder, cgroup=cgroup)
+        job = judge_job(source, code, argv, env if bwrap is None else {"PATH": "/usr/bin:/bin"}, secret,
+                        cell_timeout=float(self.timeout or 30), load_timeout=float(self.load_timeout))
+        job["student"]["cwd"] = folder if bwrap is None else None
+        start = time.monotonic()
+        try:
+            outcome = _run_judge(job, deadline - time.monotonic())
+        except subprocess.TimeoutExpired:
+            outcome = {"status": "not graded: time limit", "cells": {}, "course_errors": [
+                f"the grading of this notebook did not finish within its time limit of {self.submission_timeout} s"]}
+            self.log.warning("%s: not graded: time limit (%d s)", who, self.submission_timeout)
+        except RuntimeError as exc:
+            raise GradingError(f"cannot grade {who}: the judge failed: {exc}") from None
+        finally:
+            if cgroup is not None:
+                cgroup.kill()
+                cgroup.close()
+        if outcome.get("course_errors") and outcome.get("status") is None:
+            raise GradingError(f"cannot grade {who}: a course cell of the instructor's notebook failed in the "
+                               f"judge: {'; '.join(outcome['course_errors'])}")
+        outcome["seconds"] = round(time.monotonic() - start, 2)
+        return outcome
+
+    # ----------------------------------------------------------------- what the student sees
+
+    def _run_kernel(self, nb, resources, km, who, scratch, env, bwrap, root: Path, deadline: float) -> None:
+        kit = str(kernel_kit(os.path.join(scratch, "kit")))
+        kernel_env = dict(env, PYTHONPATH=kit)
+        sb = None
+        if bwrap is not None:
+            sb = _sandbox.Sandbox(bwrap, readable=(kit, *_sandbox.model_paths()),
+                                  writable=(env["JUPYTER_RUNTIME_DIR"],), hidden=(str(root),),
+                                  limits=self.sandbox_limits())
+        self.use_sandbox(scratch, sb, kernel_env)
+        left = int(deadline - time.monotonic())
+        saved = self.notebook_timeout
+        self._skip: set[int] = set()
+        if left < 5:
+            self._output_cut, self._t0 = False, None
+            for cell in nb.cells:
+                if cell.get("cell_type") == "code":
+                    cell.outputs = [new_output("stream", name="stderr", text="[not run: the time for grading this "
+                                               "notebook was used up]\n")]
+            return
+        self.notebook_timeout = max(1, min(saved or left, left - self.kill_grace - 2))
+        try:
+            self._execute(nb, resources, km, who)
+        finally:
+            self.notebook_timeout = saved
 
     def _execute(self, nb, resources, km, who: str):
         """Run the notebook; again without each cell that stopped the kernel; the kernel's
         start once more when it failed (that is the machine's fault, not the submission's)."""
-        self._skip: set[int] = set()
         start_failures = 0
         while True:
             self._current = None
@@ -132,10 +226,10 @@ class TrustedExecute(LimitedExecute):
                 return super().preprocess(nb, resources, km=km)
             except DeadKernelError:
                 index = self._current
-                if index is None or nb.cells[index] is self._harvest_cell:
-                    return nb, resources  # died while harvesting: judge what was written
-                if len(self._skip) >= _KERNEL_DEATHS - 1:
-                    self.log.warning("the kernel of %s died %d times; grading what ran", who, _KERNEL_DEATHS)
+                if index is None:
+                    return nb, resources
+                if len(self._skip) >= _KERNEL_DEATHS - 1 or self._killed == "time":
+                    self.log.warning("the kernel of %s died; showing what ran", who)
                     nb.cells[index].outputs = [_error_output("KernelDied", _KILLED)]
                     return nb, resources
                 self._skip.add(index)
@@ -156,18 +250,7 @@ class TrustedExecute(LimitedExecute):
         if index in self._skip:
             cell.outputs = [_error_output("KernelDied", _KILLED)]
             return cell, resources
-        if cell is not self._harvest_cell:
-            return super().preprocess_cell(cell, resources, index)
-        # The harvest calls the submission's functions: whatever they display, or update in
-        # another cell's output through a display id, must not reach the notebook.
-        before = [copy.deepcopy(c.get("outputs")) for c in self.nb.cells]
-        try:
-            return super().preprocess_cell(cell, resources, index)
-        finally:
-            for c, outs in zip(self.nb.cells, before):
-                if outs is not None:
-                    c.outputs = outs
-            cell.outputs = []
+        return super().preprocess_cell(cell, resources, index)
 
     def _write_report(self, resources, info, report) -> None:
         path = (resources.get("metadata") or {}).get("path")
@@ -176,13 +259,71 @@ class TrustedExecute(LimitedExecute):
             target.write_text(json.dumps(report, indent=1), encoding="utf-8")
 
 
-def _fingerprint(plan) -> str:
-    """A short digest of a submission's hidden configurations, for the instructor's report:
-    tells draws apart without showing them."""
-    hidden = {gid: [[a.tolist() for a in c.args] for p in plan.cells[gid] for c in p.cases]
-              for gid in sorted(plan.hidden_cells)}
-    return hashlib.sha256(json.dumps(hidden).encode()).hexdigest()[:16]
+def _run_judge(job: dict, timeout: float) -> dict:
+    """Run the judge process on ``job``; its outcome. ``subprocess.TimeoutExpired`` past
+    ``timeout`` seconds (the judge and everything it started are then ended); RuntimeError
+    when it fails."""
+    # -I: no working folder or user site on the judge's path (a submission's folder could
+    # hold a numpy.py); labkit and its dependencies come from this Python's installation.
+    proc = subprocess.Popen([sys.executable, "-I", "-m", "labkit.grading.capability.judge"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        out, err = proc.communicate(json.dumps(job).encode(), timeout=max(1.0, timeout))
+    except subprocess.TimeoutExpired:
+        _kill_group(proc)
+        raise
+    finally:
+        if proc.poll() is None:
+            _kill_group(proc)
+    if proc.returncode != 0 or len(out) > _OUTCOME_CAP:
+        tail = err.decode(errors="replace").strip().splitlines()[-3:]
+        raise RuntimeError(" / ".join(tail) or f"exit code {proc.returncode}")
+    return json.loads(out)
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except OSError:
+        pass
+    proc.wait()
+
+
+def _fingerprint(keys: list, secret: bytes) -> str:
+    """A short digest of a submission's hidden draw, for the instructor's report: tells draws
+    apart without showing them."""
+    return hashlib.sha256(json.dumps([sorted(keys), secret.hex()]).encode()).hexdigest()[:16]
 
 
 def _error_output(ename: str, message: str):
     return new_output("error", ename=ename, evalue=message, traceback=[f"\x1b[0;31m{ename}\x1b[0m: {message}"])
+
+
+def check_source(path, modules=_kit.DEFAULT_MODULES, timeout: float = 300.0) -> list[str]:
+    """The instructor's notebook ``path`` judged as if it were a submission (its solutions are
+    the student's code; unsandboxed: it is the instructor's): what fails, as one line per
+    test cell. Empty when every test passes — so a missing robot model, or a test that its
+    own solution fails, is found before any student is graded."""
+    import tempfile  # noqa: PLC0415 - only the preflight needs a folder of its own
+
+    path = Path(path)
+    source = source_file(path)
+    nb = nbformat.read(path, as_version=4)
+    code = student_code(nb, source)
+    with tempfile.TemporaryDirectory(prefix="labkit-check-") as tmp:
+        _kit.student_kit(tmp)
+        argv = _kit.command(tmp, tuple(modules))
+        env = {k: os.environ[k] for k in (*_PASS_ENV, "MENAGERIE_CACHE_DIR", "LABKIT_CACHE_DIR", "HOME", "PATH")
+               if os.environ.get(k)}
+        job = judge_job(source, code, argv, env, b"preflight", cell_timeout=60.0, load_timeout=120.0)
+        job["student"]["cwd"] = str(path.parent)
+        outcome = _run_judge(job, timeout)
+    problems = [f"course cell {e}" for e in outcome.get("course_errors", [])]
+    for gid in source.tests:
+        outs = outcome.get("cells", {}).get(gid, {}).get("outputs", [])
+        for o in outs:
+            if o.get("output_type") == "error":
+                problems.append(f"test cell {gid!r}: {o.get('ename')}: {str(o.get('evalue'))[:600]}")
+            elif o.get("output_type") == "stream" and o.get("name") == "stderr":
+                problems.append(f"test cell {gid!r} wrote to stderr: {str(o.get('text'))[:300]}")
+    return problems

@@ -59,7 +59,9 @@ class Sandbox:
     ``writable``: host folders visible read-write at the same path (scratch);
     ``hidden``: host paths that must stay invisible — a readable bind that contains one
     of them is refused with :class:`SandboxError` (so a course folder can never be
-    exposed by accident); ``env``: the whole environment of the command.
+    exposed by accident); ``masked``: folders shown empty (bound before ``readable``, so
+    readable paths inside them come back one by one: the site packages of a process that
+    may import only some modules); ``env``: the whole environment of the command.
     """
 
     bwrap: str
@@ -67,6 +69,7 @@ class Sandbox:
     writable: tuple[str, ...] = ()
     hidden: tuple[str, ...] = ()
     env: tuple[tuple[str, str], ...] = ()
+    masked: tuple[str, ...] = ()
     limits: Limits = field(default_factory=Limits)
     home: str = "/home/grader"
 
@@ -107,8 +110,10 @@ class Sandbox:
                  "--perms", "1777", "--size", tmp_bytes, "--tmpfs", "/dev/shm",
                  "--perms", "1777", "--size", tmp_bytes, "--tmpfs", "/tmp",
                  "--perms", "1777", "--size", tmp_bytes, "--tmpfs", self.home]
-        binds: list[tuple[str, str]] = [("--ro-bind", os.path.realpath(p)) for p in (*_python_paths(), *self.readable)
+        binds: list[tuple[str, str]] = [("--ro-bind", os.path.realpath(p)) for p in _python_paths()
                                         if self._visible(p)]
+        binds += [("--perms 0755 --tmpfs", os.path.realpath(p)) for p in self.masked if os.path.isdir(p)]
+        binds += [("--ro-bind", os.path.realpath(p)) for p in self.readable if self._visible(p)]
         binds += [("--bind", os.path.realpath(p)) for p in self.writable]
         # Parent folders that bubblewrap would create itself get mode 0700 under some umasks,
         # which would lock out the unprivileged user: create them 0755 first.
@@ -120,7 +125,7 @@ class Sandbox:
                     args += ["--perms", "0755", "--dir", a]
                 made.add(a)
         for kind, p in binds:
-            args += [kind, p, p]
+            args += [*kind.split(), p] if kind.endswith("--tmpfs") else [kind, p, p]
         args.append("--clearenv")
         env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": self.home, "LANG": "C.UTF-8",
                "TMPDIR": "/tmp", "PYTHONNOUSERSITE": "1", "MPLCONFIGDIR": f"{self.home}/.matplotlib"}
