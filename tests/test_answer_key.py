@@ -30,7 +30,8 @@ ROOT = Path(labkit.__file__).resolve().parent.parent
 LENGTHS = (0.5, 1.0, 1.5, 2.0, 0.37)
 #: Instructor-only, never in a student's labkit (the course package and the trusted grading).
 INSTRUCTOR_ONLY = ("course", "course.py", "gradebook.py", "lms.py", "roster.py", "grading/trusted.py",
-                   "grading/nbgrader", "grading/sandbox", "grading/secret.py", "grading/harvest.py",
+                   "grading/nbgrader", "grading/sandbox", "grading/secret.py",
+                   "grading/capability/judge.py", "grading/capability/link.py", "grading/capability/kit.py",
                    "grading/answers.py", "grading/pages.py", "grading/sanitize.py")
 CONFIGS_DEG = {"a": [0, 0, 0, 0, 0, 0], "b": [30, -45, 60, -30, 45, -60], "c": [90, 0, -90, 45, -45, 0]}
 

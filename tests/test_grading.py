@@ -120,14 +120,11 @@ def test_correct_jacobian_passes(capsys):
     assert "correct at all 9 configurations (b, c, d, e, f and 4 random)" in capsys.readouterr().out
 
 
-def test_ready_made_kinematics_break_the_default_rules():
-    # The same correct function, without NO_RULES: it calls modern_robotics while it runs.
-    with pytest.raises(CheckFailed) as info:
-        grading.check_pose(fk_mr, ABC, reference=SIX_R)
-    msg = str(info.value)
-    assert "breaks the rules" in msg and "fk_mr called modern_robotics.core.FKinSpace while it ran" in msg
-    with pytest.raises(CheckFailed, match="labkit.chain"):
-        grading.check_pose(lambda th: SIX_R.fk(th), ABC, reference=SIX_R)
+def test_the_self_check_reads_code_and_watches_no_calls():
+    # In the student's own kernel a check reads the notebook's code for the rules (none here:
+    # this function lives in a test file) and does not watch what a function calls while it
+    # runs: the grade is decided by the judge, where ready-made kinematics are not there.
+    grading.check_pose(fk_mr, ABC, reference=SIX_R)
 
 
 def test_lookup_by_name_uses_only_that_name():
@@ -602,7 +599,7 @@ def test_ur5e_frame_as_the_grader_plans_it(ur5e):
     assert problem.expected(recorded[0].cases[0]) is None
     with pytest.raises(RuntimeError, match="with_frame"):
         problem.answer(recorded[0].cases[0])
-    site = problem.with_frame("attachment_site")  # the value harvested from the graded kernel
+    site = problem.with_frame("attachment_site")  # the value the judge reads from the student's process
     assert site.judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
     assert not problem.with_frame("wrist_3_link").judge("fk_ur5e_mujoco", recorded[0].cases, calls, 5, 15).ok
     # A grader holding only the notebook's text reads the literal assignment, nothing computed.

@@ -199,7 +199,6 @@ def execute(tmp_path, cells: list[str], **settings):
         sb = Sandbox(BWRAP, writable=(runtime,), limits=ex.sandbox_limits())
         ex.use_sandbox(scratch, sb, {"JUPYTER_RUNTIME_DIR": runtime})
         nb = new_notebook(cells=[c if isinstance(c, dict) else new_code_cell(c) for c in cells])
-        ex._harvest_cell = next((c for c in nb.cells if c.get("metadata", {}).get("role") == "harvest"), None)
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
         t0 = time.monotonic()
         try:
@@ -222,14 +221,11 @@ def texts(cell) -> str:
 def test_three_sleeping_cells_hit_the_notebook_time_limit(tmp_path):
     # Each cell alone is stopped by the 3 s cell timeout (it would sleep 45 s); together they
     # would take 9 s; the notebook has 5 s: the second is stopped early, the third never runs.
-    # The grader's own harvest cell at the end still runs (with the per-cell timeout).
-    harvest = new_code_cell("print('harvested')", metadata={"role": "harvest"})  # the test's marker
-    nb, report, seconds = execute(tmp_path, ["import time\ntime.sleep(45)"] * 3 + ["print('never')", harvest],
+    nb, report, seconds = execute(tmp_path, ["import time\ntime.sleep(45)"] * 3 + ["print('never')"],
                                   timeout=3, notebook_timeout=5)
     assert seconds < 30  # kernel start included
     assert report["seconds"] < 10  # from the first cell: 5 s, and the interrupt's answer
-    first, second, third, fourth, harvested = nb.cells
-    assert "harvested" in texts(harvested)
+    first, second, third, fourth = nb.cells
     assert any(o.get("ename") == "KeyboardInterrupt" for o in first.outputs + second.outputs)
     for cell in (third, fourth):
         assert cell.execution_count is None

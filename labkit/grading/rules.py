@@ -356,7 +356,7 @@ def _imports_machinery(stmt: ast.Import | ast.ImportFrom) -> bool:
         names = [a.name for a in stmt.names]
     else:
         names = [f"{stmt.module}.{a.name}" for a in stmt.names] if stmt.module and not stmt.level else []
-    # The grading's internals (labkit.grading.harvest, .nbgrader, ...): importing them at
+    # The grading's internals (labkit.grading.nbgrader, .capability, ...): importing them at
     # all is tampering. ``from labkit import grading`` itself is what the test cells do
     # (a release's hidden-test cell keeps only that line): it counts only where it is used.
     return any(n.startswith(_MACHINERY + ".") for n in names)
