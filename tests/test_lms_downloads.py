@@ -183,6 +183,43 @@ def test_canvas_ids_from_the_download_are_exported_and_the_column_has_the_assign
 
 # --------------------------------------------------------------------------- hostile downloads
 
+def test_a_moodle_file_named_for_another_participant_is_its_uploaders(course, tmp_path):
+    """The participant folder names the participant; a file name inside it never does."""
+    write_roster(course, tmp_path, [["dave", "Dave", "Zed", "d@x", "1005"], ["mal", "Mal", "Ory", "m@x", "1009"]])
+    forged, real = version("blank, in Dave's name"), version("Dave's work")
+    z = make_zip(tmp_path / "dl.zip", {
+        "Dave Zed_1005_assignsubmission_file/problems.ipynb": real,
+        "Mal Ory_1009_assignsubmission_file/Dave Zed_1005_assignsubmission_file_problems.ipynb": forged,
+        # A folder of her own inside hers, named like Dave's, and a Canvas-like name in it.
+        "Mal Ory_1009_assignsubmission_file/Dave Zed_1005_assignsubmission_file/doezed_1005_9_problems.ipynb":
+            forged}, dt.datetime(2026, 12, 1, 22, 0))
+    got = collect(course, z, ASSIGNMENT, "problems")
+    assert text_of(course, "dave") == real and text_of(course, "mal") == forged
+    assert {p.student for p in got.placed} == {"dave", "mal"}
+    assert not (course.root / "superseded" / "dave").exists()
+    # Flat (not in folders): the marker twice in one name is nobody's.
+    flat = make_zip(tmp_path / "flat.zip", {
+        "Mal Ory_1009_assignsubmission_file_Dave Zed_1005_assignsubmission_file_problems.ipynb": forged},
+        dt.datetime(2026, 12, 1, 22, 30))
+    got = collect(course, flat, ASSIGNMENT, "problems")
+    assert got.placed == [] and "fits no download scheme" in got.skipped[0].reason
+    assert text_of(course, "dave") == real
+
+
+def test_a_canvas_sortable_name_of_digits_is_a_name_and_late_comes_before_the_user_id(course, tmp_path):
+    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", "12345"], ["s002", "Kai", "Lu", "k@x", "777"]])
+    z = make_zip(tmp_path / "dl.zip", {
+        "12345_777_67890_problems.ipynb": version("kai"),  # sortable name "12345": Kai, user 777
+        "doejane_LATE_12345_67891_problems.ipynb": version("jane, late")}, dt.datetime(2026, 12, 2, 9, 0))
+    got = collect(course, z, ASSIGNMENT, "problems")
+    assert text_of(course, "s002") == version("kai") and text_of(course, "s001") == version("jane, late")
+    assert {p.student for p in got.placed} == {"s001", "s002"}
+    assert course.timestamp("s001", ASSIGNMENT) > course.timestamp("s002", ASSIGNMENT)  # LATE: after the due date
+    record = json.loads(course.file("collected.json").read_text())
+    assert "12345" in json.dumps(record) and "67891" in json.dumps(record)
+
+
+
 def test_an_archive_inside_a_submission_is_never_opened(course, tmp_path):
     inner = tmp_path / "inner.zip"
     make_zip(inner, {"roemax_12346_67001_problems.ipynb": version("forged")}, dt.datetime(2026, 12, 1))

@@ -19,6 +19,13 @@ blackboard ``Lab 2_jdoe_attempt_2026-12-01-10-30-00_problems.ipynb``          us
 plain      ``<id>.ipynb``, ``<id>/<any name>.ipynb``                          id; none
 ========== ================================================================== ===========================
 
+Who a file is from is read from what the platform wrote, never from what the student named
+the file: a Moodle participant folder names the participant whatever the files inside it
+(or the folders the student made inside it) are called; a Canvas name's first field is the
+sortable name whatever it holds (digits too), the user id the field after it (after
+``LATE`` when present), and the rest, the student's own file name, is never read for an
+id; a flat Moodle name that holds the participant marker twice is nobody's (skipped).
+
 Canvas (``lib/content_zipper.rb``): ``<sortable name>_<LATE_><user id>`` with every
 non-word character removed and lower-cased, then ``_<attachment id>_<file name>``; each
 entry is written with ``get_output_stream(name)`` and no time, so rubyzip stamps it with
@@ -71,14 +78,21 @@ _ARCHIVE_MAGIC = (b"PK\x03\x04", b"PK\x05\x06", b"\x1f\x8b", b"BZh", b"\xfd7zXZ"
 DOWNLOAD_TIMED = {"canvas", "moodle"}
 
 SCHEMES: dict[str, dict] = {
-    "canvas": dict(file=re.compile(
-        r"^(?:(?P<name>.*?)_)??(?:(?P<late>LATE)_)?(?P<lms_id>\d+|anon_[A-Za-z0-9]+)_(?P<attachment_id>\d+)_"
-        r"(?P<file_id>.+)$", re.IGNORECASE)),
-    "moodle": dict(file=re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_(?P<file_id>.+)$"),
-                   dir=re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_?$")),
-    "blackboard": dict(file=re.compile(
+    # Canvas: the first field is the sortable name whatever it holds (digits too), then LATE
+    # when Canvas marked it so, then the user id; anonymous grading puts ``anon_<id>`` first.
+    "canvas": dict(file=(
+        re.compile(r"^(?P<name>[^_]*)_(?:(?P<late>LATE)_)?(?P<lms_id>\d+)_(?P<attachment_id>\d+)_(?P<file_id>.+)$",
+                   re.IGNORECASE),
+        re.compile(r"^(?:(?P<late>LATE)_)?(?P<lms_id>anon_[A-Za-z0-9]+)_(?P<attachment_id>\d+)_(?P<file_id>.+)$",
+                   re.IGNORECASE))),
+    # Moodle: the participant folder (the outermost one that fits) names the participant; the
+    # flat form (no folders) is read only when the marker appears once in the name.
+    "moodle": dict(file=(re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_(?P<file_id>.+)$"),),
+                   dir=re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_?$"),
+                   once=re.compile(r"_\d+_assignsubmission_file_")),
+    "blackboard": dict(file=(re.compile(
         r"^(?P<assignment>.+?)_(?P<student_id>[^_]+)_attempt_(?P<timestamp>\d{4}-\d{2}-\d{2}-\d{2}-\d{2}-\d{2})"
-        r"_(?P<file_id>.+)$")),
+        r"_(?P<file_id>.+)$"),)),
 }
 
 
@@ -94,7 +108,12 @@ class LmsNames(Configurable):
         return (self.config.get("FileNameCollectorPlugin") or {}).get("named_regexp", "") or ""
 
     def match(self, parts: tuple[str, ...]) -> dict | None:
-        """The groups of the first scheme that reads ``parts`` (the path inside the download), or None.
+        """The groups of the scheme that reads ``parts`` (the path inside the download), or None.
+
+        A folder the platform made for one participant (Moodle's
+        ``<name>_<id>_assignsubmission_file``, the outermost that fits: those inside it are the
+        student's own) names the participant, whatever the file in it is called; only a file
+        outside such folders is read by its name, by the first scheme that fits.
 
         Groups: ``lms`` (the scheme), ``file_id``, and as found ``student_id``, ``lms_id``,
         ``name``, ``timestamp``, ``late``, ``attachment_id``.
@@ -104,27 +123,34 @@ class LmsNames(Configurable):
             m = re.match(regexp, "/".join(parts)) or re.match(regexp, "/" + "/".join(parts))
             if m and m.groupdict().get("student_id") and m.groupdict().get("file_id"):
                 return {"lms": "custom", **{k: v for k, v in m.groupdict().items() if v is not None}}
-        name = parts[-1]
         for scheme in self.schemes:
-            if scheme == "plain":
-                gd = ({"student_id": Path(name).stem, "file_id": name} if len(parts) == 1
-                      else {"student_id": parts[-2], "file_id": name})
-            elif scheme in SCHEMES:
-                spec = SCHEMES[scheme]
-                m = spec["file"].match(name)
-                gd = m.groupdict() if m else None
-                if gd is None and "dir" in spec:
-                    for folder in parts[:-1][::-1]:
-                        m = spec["dir"].match(folder)
-                        if m:
-                            gd = {**m.groupdict(), "file_id": name}
-                            break
-            else:
+            if scheme != "plain" and scheme not in SCHEMES:
                 raise ValueError(f"c.LmsNames.schemes: unknown scheme {scheme!r} "
                                  f"(known: {', '.join([*SCHEMES, 'plain'])})")
-            if gd:
-                return {"lms": scheme, **{k: v for k, v in gd.items() if v is not None}}
+        name = parts[-1]
+        for scheme in self.schemes:
+            spec = SCHEMES.get(scheme, {})
+            if "dir" in spec:
+                for folder in parts[:-1]:
+                    m = spec["dir"].match(folder)
+                    if m:
+                        return _groups(scheme, {**m.groupdict(), "file_id": name})
+        for scheme in self.schemes:
+            if scheme == "plain":
+                return _groups(scheme, {"student_id": Path(name).stem, "file_id": name} if len(parts) == 1
+                               else {"student_id": parts[-2], "file_id": name})
+            spec = SCHEMES[scheme]
+            if "once" in spec and len(spec["once"].findall(name)) > 1:
+                return None  # the marker twice (a name or file name holding it): whose it is is unknown
+            for pattern in spec["file"]:
+                m = pattern.match(name)
+                if m:
+                    return _groups(scheme, m.groupdict())
         return None
+
+
+def _groups(scheme: str, gd: dict) -> dict:
+    return {"lms": scheme, **{k: v for k, v in gd.items() if v is not None}}
 
 
 # --------------------------------------------------------------------------- reading a download
