@@ -9,8 +9,15 @@ folder named for one student belongs to another, then takes it as that student's
 
 :func:`collect_exchange` does the same job without that trust:
 
-* a folder counts only when its owner is the student it names (``c.LabCourse.exchange_owner_check``,
-  on by default; off only where the exchange's storage does not keep uids);
+* nothing is collected from an exchange whose folders others could have swapped
+  (:func:`exchange_problems`): the root must have nbgrader's sticky mode ``1777`` (else any
+  student renames the course's folder and serves a release of their own), the course folder,
+  ``inbound/`` (and ``outbound/``, ``feedback/``) must belong to the instructor (or root) and be
+  writable by no one else beyond nbgrader's modes (course folder ``0755``, ``inbound/`` ``0733``:
+  students may add to it but not list it); each problem is named with the command that fixes it;
+* a folder counts only when it and every file in it belong to the account of the student it
+  names (by uid; ``c.LabCourse.exchange_owner_check``, on by default; off only where the
+  exchange's storage does not keep uids);
 * of each student's folders the newest by the time in its name is taken; no link is followed
   (the folder and each file are opened with ``O_NOFOLLOW``), only regular files are read,
   within the same size limit as an LMS download, and the notebook is validated;
@@ -47,7 +54,8 @@ try:
 except ImportError:  # Windows: no Unix accounts, and no exchange (nbgrader's needs them too)
     pwd = None
 
-__all__ = ["collect_exchange", "exchange_root", "DEFAULT_ROOT", "CLOCK_SLACK"]
+__all__ = ["collect_exchange", "exchange_root", "exchange_problems", "ExchangeUnsafe", "DEFAULT_ROOT",
+           "CLOCK_SLACK"]
 
 #: nbgrader's default exchange folder.
 DEFAULT_ROOT = "/srv/nbgrader/exchange"
@@ -74,7 +82,68 @@ def exchange_root(course: Course) -> Path:
     return Path(root or DEFAULT_ROOT)
 
 
-def _read(dir_fd: int, name: str, limit: int) -> tuple[bytes, float] | str:
+class ExchangeUnsafe(RuntimeError):
+    """The exchange's folders are not nbgrader's modes: what others may have swapped, and the fix."""
+
+
+def exchange_problems(root, course_id: str, trusted: set[int], instructor: str, groupshared: bool = False,
+                      check_owner: bool = True) -> list[str]:
+    """What lets an account other than the instructor swap the exchange's folders of
+    ``course_id`` under ``root``, each with the command that fixes it (empty: none).
+
+    ``trusted``: the uids that may own them (root, the instructor); ``instructor``: the name
+    the fix hands them to. nbgrader's modes: the root ``1777`` (every user writes, none
+    renames another's), the course folder ``0755``, ``inbound/`` ``0733``, ``outbound/``
+    ``0755`` (``groupshared``: the group may write too); the folders above the root writable
+    by no one else, unless sticky.
+    """
+    root = Path(os.path.realpath(root))
+    problems: list[str] = []
+
+    def owned(path: Path, info) -> bool:
+        if check_owner and info.st_uid not in trusted:
+            problems.append(f"{path} belongs to {clean(_owner(info.st_uid))}, who could replace what is in it: "
+                            f"sudo chown {instructor} {path}  (then check what is in it)")
+            return False
+        return True
+
+    for folder in reversed(root.parents):
+        info = os.stat(folder)
+        owned(folder, info)
+        if info.st_mode & 0o022 and not info.st_mode & stat.S_ISVTX:
+            problems.append(f"{folder} is writable by other users without the sticky bit, so they can rename "
+                            f"the exchange: sudo chmod +t {folder}")
+    info = os.stat(root)
+    owned(root, info)
+    if not info.st_mode & stat.S_ISVTX:
+        problems.append(f"{root} lacks the sticky bit, so any student can rename the course's folder and "
+                        f"serve a release of their own: sudo chmod 1777 {root}")
+    group = 0o020 if groupshared else 0
+    allowed = {"": group, "inbound": 0o033 | (0o040 if groupshared else 0), "outbound": group, "feedback": group}
+    modes = {"": "2775" if groupshared else "0755", "inbound": "0773" if groupshared else "0733",
+             "outbound": "2775" if groupshared else "0755", "feedback": "0711"}
+    for sub in ("", "inbound", "outbound", "feedback"):
+        path = root / course_id / sub if sub else root / course_id
+        try:
+            info = os.lstat(path)
+        except FileNotFoundError:
+            continue
+        if not stat.S_ISDIR(info.st_mode):
+            problems.append(f"{path} is not a folder (a link?): only the instructor's release makes it; "
+                            f"sudo rm {path} and release again")
+            continue
+        owned(path, info)
+        extra = info.st_mode & 0o077 & ~allowed[sub] & (0o077 if sub == "inbound" else 0o022)
+        if extra:
+            who = "others" if extra & 0o007 else "its group"
+            what = "list and so rename or delete the submissions in it" if sub == "inbound" and extra & 0o044 \
+                else "replace what is in it"
+            problems.append(f"{path} has mode {stat.S_IMODE(info.st_mode):04o}: {who} can {what}; nbgrader's "
+                            f"mode is {modes[sub]}: sudo chmod {modes[sub]} {path}")
+    return problems
+
+
+def _read(dir_fd: int, name: str, limit: int, uid: int | None = None) -> tuple[bytes, float] | str:
     """The bytes of regular file ``name`` in the open folder and its change time (``st_ctime``),
     or why it was not read."""
     try:
@@ -87,6 +156,8 @@ def _read(dir_fd: int, name: str, limit: int) -> tuple[bytes, float] | str:
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
             return "not a regular file"
+        if uid is not None and info.st_uid != uid:
+            return f"written by {clean(_owner(info.st_uid))}"
         if info.st_size > limit:
             return f"{info.st_size / 1e6:.1f} MB, over the limit of {limit / 1e6:.1f} MB"
         with os.fdopen(fd, "rb", closefd=False) as fh:
@@ -145,6 +216,17 @@ def collect_exchange(course: Course, assignment: str, notebook: str, root=None,
     if not inbound.is_dir():
         raise FileNotFoundError(f"{inbound} does not exist: no submissions through the exchange yet "
                                 f"(or the exchange is elsewhere: --exchange DIR)")
+    trusted = {0, os.geteuid()}
+    instructor = _owner(os.geteuid())
+    if course.root.exists():
+        trusted.add(course.root.stat().st_uid)
+        instructor = _owner(course.root.stat().st_uid)
+    problems = exchange_problems(root, course_id, trusted, instructor,
+                                 bool(course.config.CourseDirectory.get("groupshared", False)),
+                                 course.settings.exchange_owner_check)
+    if problems:
+        raise ExchangeUnsafe("nothing collected: the exchange's folders are not nbgrader's modes, so another "
+                             "account may have swapped them\n  " + "\n  ".join(problems))
     out = Collection()
     roster, ledger = Roster.of(course), Ledger(course)
     graded = course.graded_ids(assignment, notebook)
@@ -173,12 +255,26 @@ def _take(course, folder: Path, shown: str, student: str, when: _dt.datetime, as
     except OSError as exc:
         return Skipped(shown, f"cannot be opened ({exc.strerror})"), False
     try:
-        owner = _owner(os.fstat(dir_fd).st_uid)  # of the folder opened, not of whatever the name is now
-        if course.settings.exchange_owner_check and owner != student:
-            return Skipped(shown, f"named for {clean(student)} but written by {clean(owner)}: not collected "
-                                  "(another account put it there)"), False
-        got = _read(dir_fd, f"{notebook}.ipynb", limit)
-        small = {n: _read(dir_fd, n, size) for n, size in _SMALL_FILES.items()}
+        uid = None
+        if course.settings.exchange_owner_check:
+            try:
+                uid = pwd.getpwnam(student).pw_uid
+            except KeyError:
+                return Skipped(shown, f"named for {clean(student)}, who has no account here: not collected"), False
+            owner = os.fstat(dir_fd).st_uid  # of the folder opened, not of whatever the name is now
+            if owner != uid:
+                return Skipped(shown, f"named for {clean(student)} but written by {clean(_owner(owner))}: not "
+                                      "collected (another account put it there)"), False
+            strangers = []
+            for entry in sorted(os.listdir(dir_fd)):
+                entry_uid = os.stat(entry, dir_fd=dir_fd, follow_symlinks=False).st_uid
+                if entry_uid != uid:
+                    strangers.append(f"{clean(entry, 40)} (by {clean(_owner(entry_uid))})")
+            if strangers:
+                return Skipped(shown, f"holds files {clean(student)} did not write: {', '.join(strangers[:5])}: "
+                                      "not collected (another account put them there)"), False
+        got = _read(dir_fd, f"{notebook}.ipynb", limit, uid)
+        small = {n: _read(dir_fd, n, size, uid) for n, size in _SMALL_FILES.items()}
         others = sorted(set(os.listdir(dir_fd)) - {f"{notebook}.ipynb", *_SMALL_FILES})
         changed = os.fstat(dir_fd).st_ctime
     finally:
