@@ -197,23 +197,25 @@ def test_a_moodle_file_named_for_another_participant_is_its_uploaders(course, tm
     assert text_of(course, "dave") == real and text_of(course, "mal") == forged
     assert {p.student for p in got.placed} == {"dave", "mal"}
     assert not (course.root / "superseded" / "dave").exists()
-    # Flat (not in folders): the marker twice in one name is nobody's.
+    # Flat (not in folders): the first marker is Moodle's, the rest is her file name.
     flat = make_zip(tmp_path / "flat.zip", {
-        "Mal Ory_1009_assignsubmission_file_Dave Zed_1005_assignsubmission_file_problems.ipynb": forged},
+        "Mal Ory_1009_assignsubmission_file_Dave Zed_1005_assignsubmission_file_problems.ipynb": version("again")},
         dt.datetime(2026, 12, 1, 22, 30))
     got = collect(course, flat, ASSIGNMENT, "problems")
-    assert got.placed == [] and "fits no download scheme" in got.skipped[0].reason
+    assert [p.student for p in got.placed] == ["mal"] and text_of(course, "mal") == version("again")
     assert text_of(course, "dave") == real
 
 
 def test_a_canvas_sortable_name_of_digits_is_a_name_and_late_comes_before_the_user_id(course, tmp_path):
-    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", "12345"], ["s002", "Kai", "Lu", "k@x", "777"]])
+    write_roster(course, tmp_path, [["s001", "Jane", "Doe", "j@x", "12345"], ["s002", "Kai", "Lu", "k@x", "777"],
+                                    ["s003", "Ann", "O_Brien", "a@x", "999"]])
     z = make_zip(tmp_path / "dl.zip", {
         "12345_777_67890_problems.ipynb": version("kai"),  # sortable name "12345": Kai, user 777
+        "o_brienann_999_67892_problems.ipynb": version("ann"),  # an underscore Canvas kept in a name
         "doejane_LATE_12345_67891_problems.ipynb": version("jane, late")}, dt.datetime(2026, 12, 2, 9, 0))
     got = collect(course, z, ASSIGNMENT, "problems")
     assert text_of(course, "s002") == version("kai") and text_of(course, "s001") == version("jane, late")
-    assert {p.student for p in got.placed} == {"s001", "s002"}
+    assert {p.student for p in got.placed} == {"s001", "s002", "s003"}
     assert course.timestamp("s001", ASSIGNMENT) > course.timestamp("s002", ASSIGNMENT)  # LATE: after the due date
     record = json.loads(course.file("collected.json").read_text())
     assert "12345" in json.dumps(record) and "67891" in json.dumps(record)

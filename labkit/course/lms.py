@@ -24,7 +24,7 @@ the file: a Moodle participant folder names the participant whatever the files i
 (or the folders the student made inside it) are called; a Canvas name's first field is the
 sortable name whatever it holds (digits too), the user id the field after it (after
 ``LATE`` when present), and the rest, the student's own file name, is never read for an
-id; a flat Moodle name that holds the participant marker twice is nobody's (skipped).
+id; in a flat Moodle name the first participant marker is Moodle's, whatever follows.
 
 Canvas (``lib/content_zipper.rb``): ``<sortable name>_<LATE_><user id>`` with every
 non-word character removed and lower-cased, then ``_<attachment id>_<file name>``; each
@@ -78,18 +78,18 @@ _ARCHIVE_MAGIC = (b"PK\x03\x04", b"PK\x05\x06", b"\x1f\x8b", b"BZh", b"\xfd7zXZ"
 DOWNLOAD_TIMED = {"canvas", "moodle"}
 
 SCHEMES: dict[str, dict] = {
-    # Canvas: the first field is the sortable name whatever it holds (digits too), then LATE
-    # when Canvas marked it so, then the user id; anonymous grading puts ``anon_<id>`` first.
+    # Canvas: the sortable name comes first whatever it holds (digits too; Canvas strips it of
+    # ``_<digits>_``, so the first ``_<digits>_<digits>_`` after it is Canvas's), then LATE when
+    # Canvas marked it so, then the user id; anonymous grading puts ``anon_<id>`` first.
     "canvas": dict(file=(
-        re.compile(r"^(?P<name>[^_]*)_(?:(?P<late>LATE)_)?(?P<lms_id>\d+)_(?P<attachment_id>\d+)_(?P<file_id>.+)$",
+        re.compile(r"^(?P<name>.*?)_(?:(?P<late>LATE)_)?(?P<lms_id>\d+)_(?P<attachment_id>\d+)_(?P<file_id>.+)$",
                    re.IGNORECASE),
         re.compile(r"^(?:(?P<late>LATE)_)?(?P<lms_id>anon_[A-Za-z0-9]+)_(?P<attachment_id>\d+)_(?P<file_id>.+)$",
                    re.IGNORECASE))),
-    # Moodle: the participant folder (the outermost one that fits) names the participant; the
-    # flat form (no folders) is read only when the marker appears once in the name.
+    # Moodle: the participant folder (the outermost one that fits) names the participant; in the
+    # flat form the first marker is Moodle's (it turns "_" into " " in the full name before it).
     "moodle": dict(file=(re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_(?P<file_id>.+)$"),),
-                   dir=re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_?$"),
-                   once=re.compile(r"_\d+_assignsubmission_file_")),
+                   dir=re.compile(r"^(?P<name>.+?)_(?P<lms_id>\d+)_assignsubmission_file_?$")),
     "blackboard": dict(file=(re.compile(
         r"^(?P<assignment>.+?)_(?P<student_id>[^_]+)_attempt_(?P<timestamp>\d{4}-\d{2}-\d{2}-\d{2}-\d{2}-\d{2})"
         r"_(?P<file_id>.+)$"),)),
@@ -139,10 +139,7 @@ class LmsNames(Configurable):
             if scheme == "plain":
                 return _groups(scheme, {"student_id": Path(name).stem, "file_id": name} if len(parts) == 1
                                else {"student_id": parts[-2], "file_id": name})
-            spec = SCHEMES[scheme]
-            if "once" in spec and len(spec["once"].findall(name)) > 1:
-                return None  # the marker twice (a name or file name holding it): whose it is is unknown
-            for pattern in spec["file"]:
+            for pattern in SCHEMES[scheme]["file"]:
                 m = pattern.match(name)
                 if m:
                     return _groups(scheme, m.groupdict())
