@@ -194,8 +194,13 @@ def test_a_recollect_never_loses_the_older_or_the_newer_notebook(root, notebooks
 
 def _inbound(tmp_path: Path, name: str, files: dict) -> Path:
     """A folder of nbgrader's exchange inbound; ``files``: name -> text, or a callable making it."""
-    folder = tmp_path / "exchange" / "lab2-kinematics" / "inbound" / name
-    folder.mkdir(parents=True)
+    exchange = tmp_path / "exchange"
+    for path, mode in ((exchange, 0o1777), (exchange / "lab2-kinematics", 0o755),
+                       (exchange / "lab2-kinematics" / "inbound", 0o2733)):  # nbgrader's modes
+        path.mkdir(exist_ok=True)
+        path.chmod(mode)
+    folder = exchange / "lab2-kinematics" / "inbound" / name
+    folder.mkdir()
     for fname, content in files.items():
         content(folder / fname) if callable(content) else (folder / fname).write_text(content, encoding="utf-8")
     return folder
@@ -215,13 +220,14 @@ def test_exchange_collect_follows_no_link_reads_no_special_file_and_checks_the_o
     _inbound(tmp_path, f"{me}+{ASSIGNMENT}+2026-11-30 12:00:00.000000 UTC+c",
              {"problems.ipynb": lambda p: p.symlink_to("/dev/zero")})         # would never end
     (good.parent / f"{me}+{ASSIGNMENT}+2026-11-30 13:00:00.000000 UTC+d").symlink_to(good)
-    _inbound(tmp_path, f"someone_else+{ASSIGNMENT}+2026-11-30 10:00:00.000000 UTC+e",
+    other = "nobody" if me != "nobody" else "root"
+    _inbound(tmp_path, f"{other}+{ASSIGNMENT}+2026-11-30 10:00:00.000000 UTC+e",
              {"problems.ipynb": notebooks["blank"]})                          # written by me, not them
     result = collect_exchange(root, ASSIGNMENT, "problems", tmp_path / "exchange")
     reasons = "\n".join(s.reason for s in result.skipped)
     assert "problems.ipynb: not a regular file" in reasons and "problems.ipynb: a link, not followed" in reasons
     assert "not a folder (a link or a file): not followed" in reasons
-    assert f"named for someone_else but written by {me}" in reasons
+    assert f"named for {other} but written by {me}" in reasons
     [placed] = result.placed
     assert placed.student == me and "left in the exchange: notes.html" in placed.reason
     folder = root.folder("submitted", me, ASSIGNMENT)
