@@ -267,7 +267,10 @@ def _take(course, folder: Path, shown: str, student: str, when: _dt.datetime, as
                                       "collected (another account put it there)"), False
             strangers = []
             for entry in sorted(os.listdir(dir_fd)):
-                entry_uid = os.stat(entry, dir_fd=dir_fd, follow_symlinks=False).st_uid
+                try:
+                    entry_uid = os.stat(entry, dir_fd=dir_fd, follow_symlinks=False).st_uid
+                except FileNotFoundError:
+                    continue  # gone since the listing: not read either
                 if entry_uid != uid:
                     strangers.append(f"{clean(entry, 40)} (by {clean(_owner(entry_uid))})")
             if strangers:
