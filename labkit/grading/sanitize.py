@@ -10,8 +10,18 @@ rendered and sanitized when it holds raw HTML (:func:`safe_markdown`); everythin
 ``text/plain`` note when nothing textual is left. Markdown cells are treated like
 ``text/markdown``; raw cells are sanitized as HTML; attachments keep only raster images; output
 metadata keeps only image sizes; execution counts, stream names, cell ids and tags are checked,
-the notebook's saved widget state is removed. The pages that show a submission use it through
-:mod:`labkit.grading.pages`.
+the cell metadata that folds away a source or outputs is removed, the notebook's saved widget
+state is removed. The pages that show a submission use it through :mod:`labkit.grading.pages`.
+
+Nothing a submission writes may lay itself over the page showing it (the feedback page's score
+table, the formgrader's score fields and navigation): those pages are styled by bootstrap and
+nbconvert, whose classes (``navbar-fixed-top``, ``modal-backdrop in``, ``affix``, ...) position
+and stack elements. So of the classes only an allowlist is kept -- what nbconvert's own markdown
+rendering writes: Pygments' token classes on ``<span>`` in a ``<div class="highlight">``, the
+headings' ``<a class="anchor-link">`` -- plus this module's wrapper; inline styles keep text,
+colour and table spacing only (each value from a pattern: no position, margin, size, display,
+float, transform or z-index); ``align`` only aligns text; ids and names get a ``user-content-``
+prefix, so none equals one of the page's.
 
 The sanitizer is nbconvert's own: ``turbohtml.clean``, which nbconvert uses for its
 ``SanitizeHTML`` preprocessor and ``clean_html`` filter. Using it keeps one HTML parser for the
@@ -38,6 +48,7 @@ import re
 
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
+from pygments.token import STANDARD_TYPES  # the classes of nbconvert's code highlighting
 try:  # nbconvert's own sanitizer (a dependency of nbconvert 7.18)
     from turbohtml.clean import OnDisallowed, Policy, Sanitizer
 except ImportError as exc:  # pragma: no cover (an older nbconvert)
@@ -56,8 +67,22 @@ TEXTUAL = ("text/plain", "text/latex", "application/json")
 _TAGS = frozenset("""a abbr b bdi bdo blockquote br caption cite code col colgroup dd del details dfn div dl dt
     em figcaption figure h1 h2 h3 h4 h5 h6 hr i img ins kbd li mark ol p pre q rp rt ruby s samp small source
     span strong sub summary sup table tbody td tfoot th thead time tr u ul var video wbr""".split())
+# The pages are nbconvert's and bootstrap's: a submission using their classes (navbar-fixed-top,
+# modal-backdrop in, affix, ...) would lay its own content over the page's scores and grading
+# controls. Kept are only the classes nbconvert's markdown rendering writes, each on the one tag it
+# writes it on: Pygments' token classes (code highlighting, inside ``div.highlight``), the
+# headings' anchor links, and this module's own wrapper. In the pages' stylesheets these only
+# colour text (the anchor link is hidden until its heading is hovered).
+_CLASSES = {
+    "span": frozenset(STANDARD_TYPES.values()) - {""},
+    "div": frozenset({"highlight", "labkit-sanitized"}),
+    "a": frozenset({"anchor-link"}),
+}
+# align only where it aligns text (on <img> or <table> it floats the element).
+_ALIGNED = "div p h1 h2 h3 h4 h5 h6 caption td th tr thead tbody tfoot col colgroup".split()
+_ALIGN = frozenset({"left", "right", "center", "justify"})
 _ATTRIBUTES = {
-    "*": frozenset({"class", "id", "title", "style", "lang", "dir", "align"}),
+    "*": frozenset({"id", "title", "style", "lang", "dir"}),
     "a": frozenset({"href", "name", "rel"}),  # rel: always set to noopener noreferrer nofollow
     "img": frozenset({"src", "alt", "width", "height"}),
     "video": frozenset({"controls", "width", "height", "loop", "autoplay", "muted", "playsinline", "preload"}),
@@ -71,12 +96,27 @@ _ATTRIBUTES = {
     "table": frozenset({"border"}),
     "time": frozenset({"datetime"}),
 }
-# Layout and colour only: nothing that positions an element over the page (no position,
-# z-index, transform) and no property that loads a URL.
-_CSS = frozenset("""color background-color font-weight font-style font-size font-family text-align
-    text-decoration vertical-align white-space padding padding-left padding-right padding-top padding-bottom
-    margin margin-left margin-right margin-top margin-bottom border border-collapse border-spacing border-color
-    border-style border-width width height max-width max-height min-width min-height object-fit line-height""".split())
+_VALUES: dict[str, dict[str, frozenset]] = {tag: {"class": names} for tag, names in _CLASSES.items()}
+for _tag in _ALIGNED:
+    _VALUES.setdefault(_tag, {})["align"] = _ALIGN
+for _tag, _names in _VALUES.items():
+    _ATTRIBUTES[_tag] = _ATTRIBUTES.get(_tag, frozenset()) | set(_names)
+# Inline styles: text, colour and the cell spacing of tables (markdown's column alignment, pandas'
+# and mediapy's tables), each value from a short pattern. Nothing that moves, sizes, stacks or
+# hides an element (no position, margin, width, height, display, float, transform, z-index, font
+# size), and no URL.
+_LENGTHS = r"\A(?:(?:0|\d{1,2}(?:\.\d+)?(?:px|em|rem|ex|pt|%))\s*){1,4}\Z"
+_COLOUR = r"\A(?:#[0-9a-f]{3,8}|[a-z]{3,20}|(?:rgb|hsl)a?\([\d\s.,%/]*\))\Z"
+_STYLES = {name: re.compile(pattern, re.I) for name, pattern in {
+    "color": _COLOUR, "background-color": _COLOUR,
+    "font-weight": r"\A(?:normal|bold|bolder|lighter|[1-9]00)\Z",
+    "font-style": r"\A(?:normal|italic|oblique)\Z",
+    "text-decoration": r"\A(?:none|underline|overline|line-through)(?:\s+(?:underline|overline|line-through))*\Z",
+    "text-align": r"\A(?:left|right|center|justify|start|end)\Z",
+    "padding": _LENGTHS, "padding-left": _LENGTHS, "padding-right": _LENGTHS, "padding-top": _LENGTHS,
+    "padding-bottom": _LENGTHS, "border-spacing": _LENGTHS, "border-collapse": r"\A(?:collapse|separate)\Z",
+    "object-fit": r"\A(?:fill|contain|cover|none|scale-down)\Z",
+}.items()}
 _DATA_SRC = {
     "img": re.compile(r"data:image/(png|jpeg|gif);base64,[A-Za-z0-9+/=\s]*\Z", re.I),
     "source": re.compile(r"data:video/(mp4|webm|ogg);base64,[A-Za-z0-9+/=\s]*\Z", re.I),
@@ -86,6 +126,12 @@ _LINK = re.compile(r"(https?:|mailto:|#|[^:/?#]*([/?#]|\Z))", re.I)  # web, mail
 _ID_PREFIX = "user-content-"
 #: Attributes the last :func:`clean_html` call dropped on top of the sanitizer's own report.
 _DROPPED: contextvars.ContextVar[list | None] = contextvars.ContextVar("labkit_pages_dropped", default=None)
+
+
+def _drop(tag: str, name: str) -> None:
+    dropped = _DROPPED.get()
+    if dropped is not None:
+        dropped.append((tag, name))
 
 
 def _attribute(tag: str, name: str, value: str):
@@ -102,18 +148,30 @@ def _attribute(tag: str, name: str, value: str):
         elif v.startswith("#") and not v.startswith("#" + _ID_PREFIX):
             keep = "#" + _ID_PREFIX + v[1:]  # the ids are prefixed (isolate_named_props)
     if keep is None:
-        dropped = _DROPPED.get()
-        if dropped is not None:
-            dropped.append((tag, name))
+        _drop(tag, name)
     return keep
 
 
+def _style_seen(tag: str, name: str, value: str) -> bool:
+    """Each attribute as written, before the sanitizer filters it: a ``style`` holding a declaration
+    the allowlist does not keep is reported (the sanitizer drops it; only the report is made here)."""
+    if name.lower() == "style":
+        for declaration in value.split(";"):
+            prop, _, v = declaration.partition(":")
+            prop, v = prop.strip().lower(), v.strip()
+            if (prop or v) and not (prop in _STYLES and _STYLES[prop].match(v)):
+                _drop(tag, "style")
+                break
+    return True
+
+
 _POLICY = Policy(
-    tags=_TAGS, attributes=_ATTRIBUTES,
+    tags=_TAGS, attributes=_ATTRIBUTES, attribute_values=_VALUES,   # classes and align: listed values only
     url_schemes=frozenset({"http", "https", "mailto", "data"}),
     on_disallowed_tag=OnDisallowed.ESCAPE,      # what the student wrote still shows, as text
     remove_with_content=frozenset({"style"}),   # a stylesheet's text would only be noise
-    strip_comments=True, css_properties=_CSS, attribute_filter=_attribute,
+    strip_comments=True, attribute_filter=_attribute, attribute_predicate=_style_seen,
+    css_properties=frozenset(_STYLES), allowed_styles={"*": {k: [v] for k, v in _STYLES.items()}},
     isolate_named_props=True,                   # ids cannot clobber the page's own (formgrader inputs)
     add_link_rel=frozenset({"noopener", "noreferrer", "nofollow"}),
     allow_svg=False, allow_mathml=False,
@@ -135,7 +193,9 @@ def clean_html(markup) -> str:
 
     Allowed: formatting, tables, lists, headings, links to ``http(s):``/``mailto:``/fragments,
     ``<img>`` with a ``data:image/png|jpeg|gif`` source and ``<video>``/``<source>`` with a
-    ``data:video/mp4|webm|ogg`` source, inline styles from a short list of layout properties.
+    ``data:video/mp4|webm|ogg`` source, inline styles for text, colour and table spacing only,
+    and of the classes only those of nbconvert's code highlighting and heading anchors: nothing
+    a submission writes can move, size, stack or hide an element over the page.
     Any other tag is shown escaped, as text (``<style>`` is dropped with its content); event
     handlers, ``javascript:`` and external media URLs, ``<svg>``, ``<math>``, ``<iframe>``,
     ``<meta>``, ``<base>``, forms and comments never survive; ids get a ``user-content-`` prefix.
@@ -192,6 +252,10 @@ def safe_markdown(source: str, attachments: dict | None = None) -> str:
 _B64 = re.compile(r"[A-Za-z0-9+/=\s]*\Z")
 _WORD = re.compile(r"[\w.+-]{1,100}\Z")
 _CELL_ID = re.compile(r"[a-zA-Z0-9_-]{1,64}\Z")
+#: Cell metadata with which a reader (JupyterLab, classic Notebook's extensions) folds away a
+#: cell's source or outputs: the grader sees every cell whole.
+_HIDING = ("collapsed", "hide_input", "hide_output")
+_HIDING_JUPYTER = ("source_hidden", "outputs_hidden")
 
 
 def _text(value) -> str:
@@ -309,7 +373,9 @@ def _attachments(attachments) -> tuple[dict, dict]:
 
 def clean_cell(cell) -> NotebookNode:
     """``cell`` made inert in place (and returned): outputs, markdown, raw HTML, attachments,
-    execution count, id and tags. Code sources are left alone: every reader shows them as
+    execution count, id and tags; the metadata that folds away its source or outputs
+    (``jupyter.source_hidden``, ``jupyter.outputs_hidden``, ``collapsed``, ``hide_input``,
+    ``hide_output``) is removed. Code sources are left alone: every reader shows them as
     highlighted, escaped text."""
     kind = cell.get("cell_type")
     if kind == "code":
@@ -333,9 +399,20 @@ def clean_cell(cell) -> NotebookNode:
     if "id" in cell and not (isinstance(cell["id"], str) and _CELL_ID.match(cell["id"])):
         cell["id"] = hashlib.sha1(repr(cell["id"]).encode()).hexdigest()[:12]
     meta = cell.get("metadata")
-    if isinstance(meta, dict) and "tags" in meta:
-        tags = meta["tags"] if isinstance(meta["tags"], list) else []
-        meta["tags"] = [t for t in tags if isinstance(t, str) and _WORD.match(t)]
+    if isinstance(meta, dict):
+        if "tags" in meta:
+            tags = meta["tags"] if isinstance(meta["tags"], list) else []
+            meta["tags"] = [t for t in tags if isinstance(t, str) and _WORD.match(t)]
+        for key in _HIDING:
+            meta.pop(key, None)
+        if "jupyter" in meta:
+            shown = meta["jupyter"] if isinstance(meta["jupyter"], dict) else {}
+            for key in _HIDING_JUPYTER:
+                shown.pop(key, None)
+            if shown:
+                meta["jupyter"] = shown
+            else:
+                del meta["jupyter"]
     return cell
 
 
