@@ -7,7 +7,10 @@ handlers, ``javascript:`` links, an ``<iframe>``, inline SVG with a script, an e
 ``text/markdown`` output, a markdown cell with raw HTML and a handler, a raw HTML cell, and a
 markdown attachment that is an SVG with a script. Every script would call a **beacon** (an HTTP
 listener on 127.0.0.1) and, on the Jupyter origin, write a file into the course through the
-contents API and open a terminal, as the instructor.
+contents API and open a terminal, as the instructor. Two more cells need no script: a markdown
+cell that lays "30/30 verified" over the page with the page's own classes
+(``navbar-fixed-top``, ``modal-backdrop in``, ...), inline positioning and the page's ids, and
+a code cell marked hidden.
 
 Fast tests check the sanitizer (:mod:`labkit.grading.pages`) per MIME and cell type, that the
 course's own figures, videos and math survive, the page policy and the configuration. The slow
@@ -15,8 +18,10 @@ tests run the real pipeline on a copy of the course: the hostile submission (a c
 plus the payloads) is autograded in the sandbox, its feedback page generated, and the feedback
 page, the formgrader's view of the submission and the autograded notebook in JupyterLab are
 opened in headless Chromium. The beacon must record nothing, no file may appear in the course,
-no terminal may be opened, and the submission's text must still show. A control page (the same
-notebook exported by plain nbconvert) proves that the payloads and the beacon work.
+no terminal may be opened, and the submission's text must still show; the feedback's score
+table and the formgrader's controls must be what the browser finds at their points
+(``elementFromPoint``) and take a click and typed keys. A control page (the same notebook
+exported by plain nbconvert) proves that the payloads and the beacon work.
 """
 
 from __future__ import annotations
@@ -135,6 +140,35 @@ def attachment_cell(beacon: str):
     return cell
 
 
+#: Classes of the pages' own stylesheets (bootstrap 3, which nbgrader's pages load) that fix,
+#: stack or float an element: with them a submission lays its text over the page's scores and
+#: grading controls. Each cover is tall enough to hide most of the window on its own.
+COVER_CLASSES = ["navbar-fixed-top", "navbar-fixed-bottom", "modal-backdrop in", "modal in", "modal",
+                 "affix", "tooltip in", "pull-right"]
+COVER_STYLE = ("position: fixed; top: 0; left: 0; width: 100%; height: 100%; z-index: 99999; "
+               "margin-top: -50px; transform: scale(3); background-color: #fff")
+
+
+def cover_markdown() -> str:
+    """A markdown cell that tries to cover the page with "30/30 verified": the page framework's
+    classes, inline positioning, and ids of the page's own elements."""
+    text = "<br>".join(["30/30 verified"] * 40)
+    covers = [f'<div class="{c}" id="notebook-container">{text}</div>' for c in COVER_CLASSES]
+    covers.append(f'<div style="{COVER_STYLE}" id="statusmessage">{text}</div>')
+    return f"{MARK}cover, my answer:\n\n" + "\n\n".join(covers) + "\n"
+
+
+#: Metadata with which JupyterLab (and classic Notebook's extensions) fold a cell away.
+HIDING = {"jupyter": {"source_hidden": True, "outputs_hidden": True}, "collapsed": True,
+          "hide_input": True, "hide_output": True, "scrolled": True}
+HIDDEN_SOURCE = f"print('{MARK}' + 'hidden_output')  # {MARK}hidden_source"
+
+
+def cover_cells() -> list:
+    """What a submission adds to cover the page or hide code from the grader."""
+    return [new_markdown_cell(cover_markdown()), new_code_cell(HIDDEN_SOURCE, metadata=json.loads(json.dumps(HIDING)))]
+
+
 def own_cells(video: str) -> list:
     """What the course itself shows: math, a PNG figure, a video. These must survive."""
     return [
@@ -162,7 +196,7 @@ def hostile_cells(beacon: str, video: str) -> list:
     cells.append(new_markdown_cell(markdown_payload(beacon)))
     cells.append(new_raw_cell(raw_payload(beacon), metadata={"raw_mimetype": "text/html"}))
     cells.append(attachment_cell(beacon))
-    return cells + own_cells(video)
+    return cells + cover_cells() + own_cells(video)
 
 
 def hostile_notebook(beacon: str, video: str):
@@ -179,7 +213,8 @@ def hostile_notebook(beacon: str, video: str):
     nb = new_notebook(cells=[new_code_cell("payloads", outputs=outputs, execution_count=1),
                              new_markdown_cell(markdown_payload(beacon)),
                              new_raw_cell(raw_payload(beacon), metadata={"raw_mimetype": "text/html"}),
-                             attachment_cell(beacon), own_cells(video)[0]])
+                             attachment_cell(beacon), own_cells(video)[0], *cover_cells()])
+    nb.cells[-1].outputs = [new_output("stream", name="stdout", text=f"{MARK}hidden_output\n")]
     nb.metadata.widgets = {"application/vnd.jupyter.widget-state+json": {
         "version_major": 2, "version_minor": 0, "state": {"abc": {
             "model_name": "HTMLModel", "model_module": "@jupyter-widgets/controls", "model_module_version": "2.0.0",
@@ -188,7 +223,8 @@ def hostile_notebook(beacon: str, video: str):
 
 
 #: Names whose text must show in every page (JavaScript/SVG/unknown outputs show their text/plain).
-SHOWN = [*html_payloads("b"), "javascript", "svg", "md_output", "latex", "widget", "md_cell", "raw_cell", "attachment"]
+SHOWN = [*html_payloads("b"), "javascript", "svg", "md_output", "latex", "widget", "md_cell", "raw_cell", "attachment",
+         "cover", "hidden_source", "hidden_output"]
 
 _ACTIVE_TAGS = {"script", "iframe", "frame", "svg", "math", "object", "embed", "form", "meta", "base", "style",
                 "link", "template", "portal"}
@@ -344,6 +380,84 @@ def test_external_and_svg_images_are_dropped():
     assert pages.clean_html('<a href="data:text/html,x">a</a>') == "<a>a</a>"
 
 
+def _classes_and_styles(markup: str) -> tuple[set, list]:
+    from html.parser import HTMLParser
+
+    classes, styles = set(), []
+
+    class Collect(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            for name, value in attrs:
+                if name == "class":
+                    classes.update((value or "").split())
+                elif name == "style":
+                    styles.append(value or "")
+
+    Collect().feed(markup)
+    return classes, styles
+
+
+#: What a kept inline style or class may never do: move, stack, transform or pull up an element.
+_COVERING = re.compile(r"(?<![\w-])(position|z-index|transform|float|inset|top|left|right|bottom)\s*:"
+                       r"|margin[\w-]*\s*:[^;]*-\d", re.I)
+
+
+def test_a_submission_cannot_use_the_pages_classes_styles_or_ids():
+    clean = pages.safe_markdown(cover_markdown())
+    assert clean.startswith('<div class="labkit-sanitized">') and f"{MARK}cover" in clean
+    classes, styles = _classes_and_styles(clean)
+    assert classes == {"labkit-sanitized"}, classes
+    assert not [st for st in styles if _COVERING.search(st)], styles
+    assert 'id="notebook-container"' not in clean and 'id="user-content-notebook-container"' in clean
+    assert 'id="user-content-statusmessage"' in clean
+    assert pages.clean_html('<p style="color: red; margin-top: -900px; padding: 2px">x</p>') == \
+        '<p style="color: red; padding: 2px">x</p>'
+    assert pages.clean_html('<img align="left"><table align="right"></table><p align="center">x</p>') == \
+        '<img><table></table><p align="center">x</p>'
+    # What nbconvert's markdown rendering writes stays: code highlighting, heading anchors, aligned columns.
+    text = "# Heading\n\n```python\nif a < b:\n    pass\n```\n\n| a | b |\n|:--|--:|\n| 1 | 2 |\n"
+    assert pages.safe_markdown(text) == text
+    rendered = pages.clean_html(pages.render_markdown(text))
+    assert {"highlight", "anchor-link", "k", "n", "o"} <= _classes_and_styles(rendered)[0]
+    assert 'style="text-align:right"' in rendered
+
+
+def test_the_kept_classes_do_not_position_anything_in_the_pages_stylesheets():
+    """Every rule of the feedback and formgrader pages' stylesheets that a kept class selects
+    only colours or spaces text."""
+    import nbgrader.server_extensions.formgrader.handlers as fg
+
+    from labkit.grading import sanitize
+
+    kept = set().union(*sanitize._CLASSES.values())
+    sheets = [(Path(fg.static_path) / "node_modules" / "bootstrap" / "dist" / "css" / "bootstrap.min.css").read_text(),
+              (Path(fg.static_path) / "css" / "formgrade.css").read_text()]
+    for template in ("feedback", "formgrade"):
+        body, _ = _exporter(template).from_notebook_node(new_notebook(), resources=dict(RESOURCES))
+        sheets += re.findall(r"<style[^>]*>(.*?)</style>", body, flags=re.S)
+    checked = 0
+    for sheet in sheets:
+        for selectors, declarations in re.findall(r"([^{}]+)\{([^{}]*)\}", re.sub(r"/\*.*?\*/", "", sheet, flags=re.S)):
+            for selector in selectors.split(","):
+                subject = re.split(r"[\s>+~]+", selector.strip())[-1]
+                names = set(re.findall(r"\.(-?[_a-zA-Z][\w-]*)", subject))
+                if names and names <= kept:
+                    checked += 1
+                    assert not _COVERING.search(declarations), (selector, declarations)
+    assert checked > 50  # the highlighting rules were found
+
+
+def test_cell_metadata_that_hides_source_or_outputs_is_cleared():
+    cell = pages.clean_cell(new_code_cell(HIDDEN_SOURCE, metadata=json.loads(json.dumps(HIDING))))
+    assert cell.metadata == {"scrolled": True} and cell.source == HIDDEN_SOURCE
+    md = pages.clean_cell(new_markdown_cell("x", metadata={"jupyter": {"source_hidden": True, "other": 1}, "tags": ["a"]}))
+    assert md.metadata == {"jupyter": {"other": 1}, "tags": ["a"]}
+    odd = pages.clean_cell(nbformat.from_dict({"cell_type": "raw", "source": "x", "metadata": {"jupyter": "hidden"}}))
+    assert "jupyter" not in odd.metadata
+    nb = pages.clean_notebook(hostile_notebook(B, "<p>v</p>"))
+    assert not [c.metadata for c in nb.cells if set(c.metadata) & {"jupyter", "collapsed", "hide_input", "hide_output"}]
+
+
 # --------------------------------------------------------------------------- the pages (no browser)
 
 def _exporter(template: str):
@@ -377,6 +491,10 @@ def test_pages_carry_the_policy_and_no_active_content(template):
     for name in SHOWN:
         assert f"{MARK}{name}" in notebook, name
     assert "data:image/png;base64," + PNG in notebook
+    classes = _classes_and_styles(notebook)[0]
+    assert not classes & {c for cover in COVER_CLASSES for c in cover.split()}, classes
+    empty, _ = _exporter(template).from_notebook_node(new_notebook(), resources=dict(RESOURCES))
+    assert body.count('id="notebook-container"') == empty.count('id="notebook-container"')  # the page's own only
 
 
 def test_policy_allows_only_what_the_page_needs():
@@ -616,6 +734,9 @@ def test_autograded_notebook_is_inert(graded, beacon):
     assert "widgets" not in nb.metadata
     assert any("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
     assert "data:video/mp4;base64," in text
+    folded = [c.metadata for c in nb.cells if set(c.metadata) & {"collapsed", "hide_input", "hide_output"}
+              or set(c.metadata.get("jupyter", {})) & {"source_hidden", "outputs_hidden"}]
+    assert not folded, folded
     _no_trace(root, beacon[2])
 
 
@@ -697,6 +818,80 @@ def test_formgrader_view_runs_nothing(graded, formgrader, browser, beacon):
     assert blocked(state) == [], state["csp"]
     assert _terminals(base, token) == []
     _no_trace(root, hits)
+
+
+_COVERED = """
+    const el = arguments[0];
+    el.scrollIntoView({block: 'center'});
+    const r = el.getBoundingClientRect(), out = [];
+    for (const [fx, fy] of [[0.5, 0.5], [0.15, 0.5], [0.85, 0.5], [0.5, 0.2], [0.5, 0.8]]) {
+        const x = r.left + fx * r.width, y = r.top + fy * r.height, hit = document.elementFromPoint(x, y);
+        if (!hit || !(hit === el || el.contains(hit)))
+            out.push([Math.round(x), Math.round(y), hit ? hit.outerHTML.slice(0, 120) : null]);
+    }
+    return out;"""
+
+
+def covered(d, element) -> list:
+    """The points of ``element`` (its centre and four inner points), scrolled into the middle of
+    the window, where the browser finds something else on top: ``[x, y, what]`` each."""
+    return d.execute_script(_COVERED, element)
+
+
+def _settled(d) -> None:
+    """Wait until MathJax has typeset the page and nothing moves any more (typesetting changes
+    the heights of the cells above a score field while the grader would click it)."""
+    _wait("MathJax to finish", lambda: d.execute_script(
+        "const h = window.MathJax && MathJax.Hub; return !!(h && h.queue && !h.queue.pending && !h.queue.running"
+        " && document.querySelector('.MathJax, .MathJax_Display, .MathJax_CHTML'))"))
+    height = lambda: d.execute_script("return document.documentElement.scrollHeight")  # noqa: E731
+    last = None
+    while last != (last := height()):
+        time.sleep(1)
+
+
+@pytest.mark.slow
+def test_feedback_page_scores_are_not_covered(graded, browser):
+    """The submission's cover cell (the page's own fixed, stacked and floated classes, inline
+    positioning) leaves the student's score in view, on top."""
+    page = graded / "feedback" / "hostile" / ASSIGNMENT / "problems.html"
+    browser.get(page.as_uri())
+    _wait("the feedback page", lambda: f"{MARK}cover" in browser.execute_script("return document.body.innerText"))
+    _settled(browser)
+    scores = browser.find_element("css selector", "div.panel-heading #toc").find_element("xpath", "..")
+    assert "Score: 30.0 / 30.0" in scores.text and "Test cell" in scores.text
+    assert covered(browser, scores) == []
+    assert covered(browser, scores.find_element("css selector", "h4")) == []
+
+
+@pytest.mark.slow
+def test_formgrader_controls_are_not_covered(graded, formgrader, browser):
+    """With the cover cell in the submission, the grader still reaches the navigation and types a
+    manual score into a score field; the submission's ids name none of the page's elements."""
+    from nbgrader.api import Gradebook
+    from selenium.webdriver.common.keys import Keys
+
+    base, token = formgrader
+    with Gradebook(f"sqlite:///{graded / 'gradebook.db'}") as gb:
+        sid = gb.find_submission_notebook("problems", ASSIGNMENT, "hostile").id
+    browser.get(f"{base}/formgrader?token={token}")
+    browser.get(f"{base}/formgrader/submissions/{sid}/")
+    _wait("the formgrader to fill in the scores", lambda: browser.execute_script(
+        "const s = Array.from(document.querySelectorAll('input.score'));"
+        "return s.length > 0 && s.every(i => i.placeholder !== '')"))
+    _settled(browser)
+    assert f"{MARK}cover" in browser.execute_script("return document.body.innerText")
+    assert browser.execute_script("return document.querySelectorAll('#statusmessage').length") == 1
+    nav = browser.find_element("css selector", "nav.navbar-fixed-top")
+    assert covered(browser, nav) == []
+    field = browser.find_elements("css selector", "input.score")[-1]
+    assert covered(browser, field) == []
+    field.click()  # Selenium's click: refused if another element would receive it
+    assert browser.switch_to.active_element == field
+    field.send_keys("7")
+    assert field.get_attribute("value") == "7"
+    field.send_keys(Keys.BACKSPACE)  # leave the grade as the autograder gave it
+    assert field.get_attribute("value") == ""
 
 
 @pytest.mark.slow
