@@ -846,8 +846,11 @@ def _settled(d) -> None:
         " && document.querySelector('.MathJax, .MathJax_Display, .MathJax_CHTML'))"))
     height = lambda: d.execute_script("return document.documentElement.scrollHeight")  # noqa: E731
     last = None
-    while last != (last := height()):
+    for _ in range(30):
+        if last == (last := height()):
+            return
         time.sleep(1)
+    pytest.fail("the page kept changing its height for 30 s")
 
 
 @pytest.mark.slow
