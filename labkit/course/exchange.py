@@ -37,7 +37,8 @@ from jupyter_core.paths import jupyter_config_path
 from traitlets.config import PyFileConfigLoader
 
 from labkit.course.course import Course
-from labkit.course.lms import Collection, check_notebook
+from labkit.course.lms import Collection, check_notebook, outcome
+from labkit.course.progress import Progress
 from labkit.course.roster import Roster, usable_id
 from labkit.course.submissions import Candidate, Ledger, Placed, Skipped, place
 from labkit.course.text import clean, parse_timestamp, parse_utc
@@ -131,9 +132,10 @@ def _owner(uid: int) -> str:
 
 
 def collect_exchange(course: Course, assignment: str, notebook: str, root=None,
-                     replace: bool = False) -> Collection:
+                     replace: bool = False, progress: bool | str = False) -> Collection:
     """Collect every student's newest exchange submission of ``assignment`` into ``submitted/``
-    (see the module docstring); ``root``: the exchange folder (default :func:`exchange_root`)."""
+    (see the module docstring); ``root``: the exchange folder (default :func:`exchange_root`);
+    ``progress``: one step per student (:class:`~labkit.course.progress.Progress`; off by default)."""
     if pwd is None or not hasattr(os, "O_NOFOLLOW"):
         raise RuntimeError("nbgrader's exchange needs a Unix system (accounts and permissions); "
                            "collect from an LMS download instead")
@@ -149,14 +151,19 @@ def collect_exchange(course: Course, assignment: str, notebook: str, root=None,
     roster, ledger = Roster.of(course), Ledger(course)
     graded = course.graded_ids(assignment, notebook)
     limit = int(course.settings.max_notebook_mb * 1e6)
-    for student, folders in sorted(_folders(inbound, assignment, out.skipped).items()):
-        for when, name in folders:
-            shown = f"inbound/{clean(name, 120)}"
-            result, usable = _take(course, inbound / name, shown, student, when, assignment, notebook, graded,
-                                   limit, roster, ledger, replace)
-            (out.placed if isinstance(result, Placed) else out.skipped).append(result)
-            if usable:
-                break  # the newest usable folder is the student's submission; older ones are older
+    found = sorted(_folders(inbound, assignment, out.skipped).items())
+    with Progress(len(found), f"collect {assignment}", progress) as bar:
+        for student, folders in found:
+            results = []
+            for when, name in folders:
+                shown = f"inbound/{clean(name, 120)}"
+                result, usable = _take(course, inbound / name, shown, student, when, assignment, notebook, graded,
+                                       limit, roster, ledger, replace)
+                (out.placed if isinstance(result, Placed) else out.skipped).append(result)
+                results.append(result)
+                if usable:
+                    break  # the newest usable folder is the student's submission; older ones are older
+            bar.step(clean(student, 40), outcome(results))
     ledger.save()
     return out
 

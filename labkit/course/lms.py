@@ -55,11 +55,12 @@ from traitlets import List, Unicode
 from traitlets.config import Configurable
 
 from labkit.course.course import Course
+from labkit.course.progress import Progress
 from labkit.course.roster import Roster, usable_id
 from labkit.course.submissions import Candidate, Ledger, Placed, Skipped, heal, place
 from labkit.course.text import clean
 
-__all__ = ["SCHEMES", "LmsNames", "Member", "Collection", "collect", "read_download", "submission_time",
+__all__ = ["SCHEMES", "LmsNames", "Member", "Collection", "collect", "outcome", "read_download", "submission_time",
            "ARCHIVE_SUFFIXES"]
 
 _BB_TIME = re.compile(r"^(\d{4}-\d{2}-\d{2})-(\d{2})-(\d{2})-(\d{2})$")
@@ -357,6 +358,11 @@ def submission_time(groups: dict, file_time: _dt.datetime | None, due: _dt.datet
 
 # --------------------------------------------------------------------------- collect
 
+def outcome(results) -> str:
+    """One student's collect in a few words: what became of each of its files."""
+    return ", ".join(r.action if isinstance(r, Placed) else "skipped" for r in results)
+
+
 @dataclass
 class Collection:
     """What one ``collect`` did: ``placed`` (new, replaced, moved) and ``skipped``, each with the reason."""
@@ -365,11 +371,13 @@ class Collection:
     skipped: list[Skipped] = field(default_factory=list)
 
 
-def collect(course: Course, src, assignment: str, notebook: str, replace: bool = False) -> Collection:
+def collect(course: Course, src, assignment: str, notebook: str, replace: bool = False,
+            progress: bool | str = False) -> Collection:
     """Collect the download ``src`` (a zip or a folder) into ``submitted/`` (see the module docstring).
 
     First moves orphans whose id the roster now knows; ``replace`` lets a notebook whose
-    order cannot be known replace the collected one.
+    order cannot be known replace the collected one. ``progress``: one step per student
+    placed (:class:`~labkit.course.progress.Progress`; off by default).
     """
     src = Path(src)
     if not src.exists():
@@ -400,9 +408,12 @@ def collect(course: Course, src, assignment: str, notebook: str, replace: bool =
             gd.get("lms_id", ""), gd.get("name", ""), gd.get("student_id", ""),
             int(gd["attachment_id"]) if gd.get("attachment_id") else None, bool(gd.get("late")),
             timing.late_unknown))
-    for sid in sorted(cands):
-        for cand in sorted(cands[sid], key=lambda c: (c.submitted, c.attachment_id or -1, c.shown)):
-            result = place(course, assignment, notebook, cand, ledger, replace)
-            (out.placed if isinstance(result, Placed) else out.skipped).append(result)
+    with Progress(len(cands), f"collect {assignment}", progress) as bar:
+        for sid in sorted(cands):
+            results = []
+            for cand in sorted(cands[sid], key=lambda c: (c.submitted, c.attachment_id or -1, c.shown)):
+                results.append(place(course, assignment, notebook, cand, ledger, replace))
+                (out.placed if isinstance(results[-1], Placed) else out.skipped).append(results[-1])
+            bar.step(clean(sid, 40), outcome(results))
     ledger.save()
     return out
