@@ -19,8 +19,8 @@ import labkit.course
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = Path(labkit.course.__file__).parent
 #: Lowest first: a module may import only modules before it in this list.
-LAYERS = ["text", "course", "roster", "submissions", "lms", "exchange", "late", "grades", "exports", "autograde",
-          "plugins", "commands"]
+LAYERS = ["text", "progress", "course", "roster", "submissions", "lms", "exchange", "late", "grades", "resume",
+          "exports", "autograde", "plugins", "commands"]
 #: Modules above every layer: the package's entry points.
 ENTRY = {"__init__": ["course"], "__main__": ["commands"]}
 

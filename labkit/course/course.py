@@ -29,13 +29,15 @@ from traitlets.config.loader import PyFileConfigLoader
 
 from labkit.course.text import format_timestamp, parse_timestamp, parse_utc
 
-__all__ = ["Course", "LabCourse", "default_root", "SETTINGS_ONLY_ENV", "CONFIG_FILE"]
+__all__ = ["Course", "LabCourse", "CourseBusy", "default_root", "SETTINGS_ONLY_ENV", "CONFIG_FILE", "LOCK_FILE"]
 
 CONFIG_FILE = "nbgrader_config.py"
 #: Set while a Course reads ``nbgrader_config.py`` for its settings only: the config then
 #: skips the grading wiring, which imports nbgrader (see ``notebooks/nbgrader_config.py``).
 SETTINGS_ONLY_ENV = "LABKIT_COURSE_SETTINGS_ONLY"
 BACKUP_DIR = "backups"
+#: The lock of a command that must run alone on the course (git-ignored); it holds the holder's pid.
+LOCK_FILE = ".autograde.lock"
 #: nbgrader's defaults for the settings a Course reads without importing nbgrader
 #: (``tests/test_course_layers.py`` checks them against nbgrader's CourseDirectory).
 NBGRADER_DEFAULTS = {
@@ -72,6 +74,29 @@ class LabCourse(Configurable):
     max_notebook_mb = Float(20.0, help="Largest notebook collect reads from a download (MB)").tag(config=True)
     max_download_mb = Float(2000.0, help="Most data collect unpacks from one download (MB)").tag(config=True)
     max_files = Int(20000, help="Most files collect looks at in one download").tag(config=True)
+
+
+class CourseBusy(RuntimeError):
+    """Another process holds the course's lock (:meth:`Course.exclusive`); ``pid`` is its id."""
+
+    def __init__(self, message: str, pid: int | None):
+        super().__init__(message)
+        self.pid = pid
+
+
+def _holder(fd: int) -> tuple[int | None, str]:
+    """The pid written in the lock file, and its command line where /proc shows it."""
+    try:
+        text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+        pid = int(text.split()[0])
+    except (OSError, ValueError, IndexError):
+        return None, ""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            cmd = fh.read().replace(b"\0", b" ").decode("utf-8", "replace").strip()
+    except OSError:
+        cmd = ""
+    return pid, cmd
 
 
 def default_root() -> Path:
@@ -311,6 +336,41 @@ class Course:
         for old in sorted(folder.glob("gradebook-*.db"))[:-keep]:
             old.unlink()
         return target
+
+    @contextlib.contextmanager
+    def exclusive(self, what: str = "autograde"):
+        """Hold the course's lock (``LOCK_FILE``) while the block runs, or raise :class:`CourseBusy`
+        at once, naming the process that holds it.
+
+        An OS file lock (``flock``) on the file, not the file's existence: it goes with the
+        last process that holds it open, so a killed run leaves none behind (the file stays,
+        unlocked). The holder's pid is written into it after locking. Processes forked while
+        it is held (the grading workers) hold it too, so the lock is free only when every one
+        of them is gone. Without ``fcntl`` (Windows) nothing is locked.
+        """
+        try:
+            import fcntl  # Unix only: labkit.course stays importable on Windows
+        except ImportError:
+            yield
+            return
+        path = self.file(LOCK_FILE)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                pid, cmd = _holder(fd)
+                who = f"process {pid}" + (f" ({cmd})" if cmd else "") if pid else "another process"
+                raise CourseBusy(f"{what} is already running on {self.root}: {who} holds {path}; wait for it "
+                                 f"to finish, or stop it (kill {pid or 'PID'}) and run {what} again", pid) from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()} {what}\n".encode(), 0)
+            try:
+                yield
+            finally:
+                os.ftruncate(fd, 0)
+        finally:
+            os.close(fd)
 
     def gradebook_assignments(self) -> set[str]:
         """Names of the assignments the gradebook knows."""

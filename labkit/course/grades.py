@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 from dataclasses import dataclass, field
 
 from labkit.course.course import Course
@@ -210,7 +211,10 @@ def record_outcomes(course: Course, assignment: str, graded: list[str], failed: 
         rows.pop(s, None)
     for s, cause in failed.items():
         rows[s] = {"status": "not graded", "cause": cause, "at": now}
-    course.file(OUTCOMES_FILE).write_text(json.dumps(data, indent=1, sort_keys=True), encoding="utf-8")
+    path = course.file(OUTCOMES_FILE)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # whole or not at all: a run may be killed
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True), encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def not_graded(course: Course, assignment: str) -> dict[str, NotGraded]:
