@@ -7,25 +7,36 @@ could not process is *not graded*, with its cause read from what nbgrader logged
 ``<notebook>.grading.json``; the whole log goes to ``<course>/.nbgrader.log``. A failure
 of the machinery rather than the submission (a kernel that did not start in time, a
 locked gradebook) is retried, alone, before it is reported.
+
+A run is a batch job over the class: it holds the course's lock (one run per course, see
+:meth:`~labkit.course.course.Course.exclusive`), skips the submissions graded before from
+unchanged inputs (:mod:`labkit.course.resume`; ``force`` grades them again), records each
+outcome as soon as it is known (so a run killed half-way loses only the submissions being
+graded, and the next run finishes the class), and shows its progress as a bar in a terminal
+or as one line per submission in a log (:mod:`labkit.course.progress`). Its workers get
+SIGKILL when the run's process ends, however it ends, and each kernel's sandbox dies with
+its worker: nothing of a killed run goes on.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import datetime as _dt
 import multiprocessing
 import os
 import re
+import signal
 import sys
 import time
 import warnings
 from dataclasses import dataclass, field
 
-from tqdm.auto import tqdm
-
 from labkit.course.course import Course
 from labkit.course.grades import not_graded, record_outcomes, reports, write_penalties
-from labkit.course.text import clean
+from labkit.course.progress import Progress
+from labkit.course.resume import InputKeys, ResumeState, reusable
+from labkit.course.text import clean, number
 from labkit.grading import sandbox
 from labkit.grading.secret import course_secret
 
@@ -42,7 +53,8 @@ class GradingReport:
     """One submission's autograde outcome: ``status`` ``"graded"`` or ``"not graded"``,
     the ``cause`` when not graded, the seconds and attempts it took, and from the trusted
     grader's report the ``flags`` (cells whose own output disagrees with the grade) and
-    the ``sandbox`` it ran in."""
+    the ``sandbox`` it ran in, its ``score`` of ``max_score``. ``skipped``: not graded again,
+    its inputs unchanged since it was (:mod:`labkit.course.resume`); the rest is that grading's."""
 
     student: str
     status: str
@@ -51,6 +63,9 @@ class GradingReport:
     attempts: int = 1
     flags: list[str] = field(default_factory=list)
     sandbox: list[str] = field(default_factory=list)
+    score: float | None = None
+    max_score: float | None = None
+    skipped: bool = False
 
     @property
     def graded(self) -> bool:
@@ -69,6 +84,15 @@ class AutogradeRun:
     @property
     def not_graded(self) -> list[GradingReport]:
         return [r for r in self.reports.values() if not r.graded]
+
+    @property
+    def skipped(self) -> list[GradingReport]:
+        return [r for r in self.reports.values() if r.skipped]
+
+    @property
+    def graded(self) -> list[GradingReport]:
+        """Graded in this run (not skipped)."""
+        return [r for r in self.reports.values() if r.graded and not r.skipped]
 
 
 # --------------------------------------------------------------------------- causes
@@ -174,8 +198,23 @@ def preflight(course: Course, assignment: str) -> list[str]:
 _WORKER = {}
 
 
-def _worker_init(root: str) -> None:
-    """An autograde worker: grading mode, stderr to the course's log, its own nbgrader API."""
+def _die_with(parent: int) -> None:
+    """This process gets SIGKILL when ``parent`` ends (Linux's PR_SET_PDEATHSIG), so a killed
+    autograde leaves no worker behind; its kernel's sandbox dies with it (bubblewrap's
+    ``--die-with-parent``). Exits at once if ``parent`` is already gone."""
+    with contextlib.suppress(Exception):
+        # optional: Linux only, and some Python builds lack _ctypes
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _worker_init(root: str, parent: int) -> None:
+    """An autograde worker: dies with the run, grading mode, stderr to the course's log, its own nbgrader API."""
+    if sys.platform.startswith("linux"):
+        _die_with(parent)
     os.environ["LABKIT_MODE"] = "grading"
     log = open(os.path.join(root, LOG_FILE), "a", encoding="utf-8")
     os.dup2(log.fileno(), 2)
@@ -200,72 +239,131 @@ def _worker_grade(assignment: str, student: str) -> tuple[str, bool, str, bool, 
 
 def _pool(root, jobs: int):
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    return cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(str(root),))
+    return cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init,
+                                  initargs=(str(root), os.getpid()))
 
 
-def autograde(course: Course, assignment: str, students=None, jobs: int | None = None,
-              progress: bool = True, release=None) -> AutogradeRun:
-    """``nbgrader autograde`` every (or each given) submitted student; see the module docstring.
+# --------------------------------------------------------------------------- the run
 
-    ``release(course, assignment)`` is called first when the gradebook does not know the
-    assignment yet (it records the assignment and its cells). Backs up the gradebook, sets
-    the due date, grades, then stores the late penalties computed from the final scores.
-    """
-    start = time.perf_counter()
+def _read_reports(course: Course, assignment: str, r: GradingReport) -> None:
+    """Fill ``r`` from the trusted grader's reports: flags, sandbox, score, and not graded
+    where a report says so."""
+    reps = reports(course, assignment, r.student)
+    r.flags = sorted(f for rep in reps for f in rep.get("flags", []))
+    r.sandbox = sorted({rep.get("sandbox", "?") for rep in reps})
+    if all(isinstance(rep.get("score"), (int, float)) and isinstance(rep.get("max_score"), (int, float))
+           for rep in reps) and reps:
+        r.score = float(sum(rep["score"] for rep in reps))
+        r.max_score = float(sum(rep["max_score"] for rep in reps))
+    for rep in reps:
+        if r.graded and rep.get("status") == "not graded":
+            r.status = "not graded"
+            r.cause = f"{rep.get('notebook', '')}: {rep.get('cause') or 'the grader says not graded'}"
+
+
+def _line(r: GradingReport) -> tuple[str, str]:
+    """The progress line's text after the name, and the bar's shorter postfix."""
+    if not r.graded:
+        return f"not graded: {r.cause}", f"{r.seconds:.1f} s not graded"
+    score = f"{number(r.score)}/{number(r.max_score)}" if r.score is not None else "graded"
+    return f"{score}  {r.seconds:.1f} s", f"{r.seconds:.1f} s"
+
+
+def _select(course: Course, assignment: str, students) -> list[str]:
     everyone = course.submitted_students(assignment)
     if students:
         missing = sorted(set(students) - set(everyone))
         if missing:
             raise ValueError(f"no submission of {assignment} from: {', '.join(missing)}")
-        todo = [s for s in everyone if s in set(students)]
-    else:
-        todo = everyone
-    if not todo:
+        return [s for s in everyone if s in set(students)]
+    if not everyone:
         raise RuntimeError(f"nothing to autograde: {course.folder('submitted')} has no */{assignment}/ "
                            "(run `python3 lab.py collect DOWNLOAD` first)")
-    notes = preflight(course, assignment)
-    course.backup_gradebook()
-    if assignment not in course.gradebook_assignments():
-        if release is None:
-            raise RuntimeError(f"the gradebook does not know {assignment}: run `python3 lab.py release` first")
-        release(course, assignment)
-    course.sync_duedate(assignment)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
+    return everyone
+
+
+def autograde(course: Course, assignment: str, students=None, jobs: int | None = None,
+              progress: bool | str = True, release=None, force: bool = False) -> AutogradeRun:
+    """``nbgrader autograde`` every (or each given) submitted student; see the module docstring.
+
+    Submissions graded before from unchanged inputs are skipped (:mod:`labkit.course.resume`)
+    unless ``force``. ``progress``: see :class:`~labkit.course.progress.Progress` (True: a bar
+    in a terminal, a line per submission elsewhere). Holds the course's lock
+    (:meth:`Course.exclusive`) throughout: a second run on the course raises
+    :class:`~labkit.course.course.CourseBusy` at once.
+
+    ``release(course, assignment)`` is called first when the gradebook does not know the
+    assignment yet (it records the assignment and its cells). Backs up the gradebook, sets
+    the due date, grades, then stores the late penalties computed from the final scores.
+    """
+    with course.exclusive("autograde"):
+        return _autograde(course, assignment, students, jobs, progress, release, force)
+
+
+def _autograde(course, assignment, students, jobs, progress, release, force) -> AutogradeRun:
+    start = time.perf_counter()
+    todo = _select(course, assignment, students)
+    # heavy: nbgrader (the sandbox mode is the package's setting)
+    from labkit.grading.nbgrader import sandbox_mode
+
+    keys = InputKeys(course, assignment, course_secret(course.root), sandbox_mode())
+    key = {s: keys.key(s) for s in todo}
+    state = ResumeState(course)
+    skip = set() if force else reusable(course, assignment, key, state)
+    grade = [s for s in todo if s not in skip]
     out: dict[str, GradingReport] = {}
+    for s in sorted(skip):
+        out[s] = GradingReport(s, "graded", skipped=True)
+        _read_reports(course, assignment, out[s])
+    notes = []
+    if grade:
+        notes = preflight(course, assignment)
+        course.backup_gradebook()
+        if assignment not in course.gradebook_assignments():
+            if release is None:
+                raise RuntimeError(f"the gradebook does not know {assignment}: run `python3 lab.py release` first")
+            release(course, assignment)
+        course.sync_duedate(assignment)
+    bar = Progress(len(grade), f"autograde {assignment}", progress if grade else False)
+
+    def finish(r: GradingReport) -> None:
+        """A submission's final outcome: recorded at once (a killed run keeps it), then shown."""
+        _read_reports(course, assignment, r)
+        record_outcomes(course, assignment, [r.student] if r.graded else [], {} if r.graded else {r.student: r.cause})
+        if r.graded:
+            state.graded(assignment, r.student, key[r.student])
+        else:
+            state.forget(assignment, r.student)
+        bar.step(clean(r.student, 40), *_line(r))
+
     retry: list[str] = []
-    bar = tqdm(total=len(todo), desc=f"autograde {assignment}", unit="student", disable=not progress)
-    with _pool(course.root, jobs) as pool:
-        for fut in cf.as_completed([pool.submit(_worker_grade, assignment, s) for s in todo]):
-            student, ok, cause, again, seconds = fut.result()
-            out[student] = GradingReport(student, "graded" if ok else "not graded", cause, seconds)
-            if again:
-                retry.append(student)
-            bar.set_postfix_str(f"{student} {seconds:.1f} s" + ("" if ok else " not graded"))
-            bar.update()
-    bar.close()
-    for _ in range(RETRIES):
-        if not retry:
-            break
-        with _pool(course.root, 1) as pool:
-            results = list(pool.map(_worker_grade, [assignment] * len(retry), sorted(retry)))
-        retry = []
-        for student, ok, cause, again, seconds in results:
-            r = out[student]
-            r.attempts += 1
-            r.seconds += seconds
-            r.status, r.cause = ("graded", "") if ok else ("not graded", cause)
-            if not ok and again:
-                retry.append(student)
-    for student, r in out.items():
-        reps = reports(course, assignment, student)
-        r.flags = sorted(f for rep in reps for f in rep.get("flags", []))
-        r.sandbox = sorted({rep.get("sandbox", "?") for rep in reps})
-        for rep in reps:
-            if r.graded and rep.get("status") == "not graded":
-                r.status = "not graded"
-                r.cause = f"{rep.get('notebook', '')}: {rep.get('cause') or 'the grader says not graded'}"
-    record_outcomes(course, assignment, [s for s, r in out.items() if r.graded],
-                    {s: r.cause for s, r in out.items() if not r.graded})
+    with bar:
+        if grade:
+            with _pool(course.root, max(1, min(jobs or os.cpu_count() or 1, len(grade)))) as pool:
+                for fut in cf.as_completed([pool.submit(_worker_grade, assignment, s) for s in grade]):
+                    student, ok, cause, again, seconds = fut.result()
+                    out[student] = GradingReport(student, "graded" if ok else "not graded", cause, seconds)
+                    if again:
+                        retry.append(student)
+                    else:
+                        finish(out[student])
+        for _ in range(RETRIES):
+            if not retry:
+                break
+            pending, retry = sorted(retry), []
+            with _pool(course.root, 1) as pool:
+                for fut in cf.as_completed([pool.submit(_worker_grade, assignment, s) for s in pending]):
+                    student, ok, cause, again, seconds = fut.result()
+                    r = out[student]
+                    r.attempts += 1
+                    r.seconds += seconds
+                    r.status, r.cause = ("graded", "") if ok else ("not graded", cause)
+                    if again:
+                        retry.append(student)
+                    else:
+                        finish(r)
+        for student in sorted(retry):  # the machinery failed every time
+            finish(out[student])
     failed = not_graded(course, assignment)
     write_penalties(course, assignment, [s for s in todo if s not in failed])
     return AutogradeRun(assignment, {s: out[s] for s in todo}, notes, time.perf_counter() - start)

@@ -4,7 +4,7 @@
     python3 lab.py roster CLASS.csv   # class list -> gradebook students + roster.csv
     python3 lab.py collect DOWNLOAD   # an LMS zip or folder -> submitted/ (nothing lost)
     python3 lab.py collect --exchange # nbgrader's exchange (a JupyterHub) -> submitted/, links not followed
-    python3 lab.py autograde          # every submission, protected; not graded ones with the cause
+    python3 lab.py autograde          # every new or changed submission, protected; not graded ones with the cause
     python3 lab.py formgrader         # Jupyter Lab with nbgrader's formgrader (manual grades)
     python3 lab.py status             # every student: submitted, late, missing, not graded; scores
     python3 lab.py feedback           # feedback/<student>/<assignment>/<notebook>.html
@@ -25,6 +25,7 @@ import importlib.util
 import os
 import subprocess
 import sys
+import time
 
 from labkit.course.course import Course
 from labkit.course.exchange import collect_exchange
@@ -32,6 +33,7 @@ from labkit.course.exports import canvas_csv, grades_csv, moodle_csv
 from labkit.course.grades import Status, status, write_penalties
 from labkit.course.late import LatePenalty
 from labkit.course.lms import collect
+from labkit.course.progress import Progress
 from labkit.course.roster import ROSTER_FILE, import_roster
 from labkit.course.text import clean, number, short_time
 
@@ -58,12 +60,11 @@ def release(course: Course, assignment: str):
 
 def feedback(course: Course, assignment: str, students=None, progress: bool = True):
     """``nbgrader generate_feedback`` for every (or each given) graded student; returns the pages.
+    ``progress``: see :class:`~labkit.course.progress.Progress`.
 
     The late penalties are stored from the current scores first, so the page's
     "Late submission penalty" line counts manual grades given since the last autograde.
     """
-    from tqdm.auto import tqdm  # heavy for the reading commands: tqdm.auto loads asyncio (40 ms)
-
     st = status(course, assignment)
     graded = [r.student for r in st.rows if r.score is not None]
     todo = [s for s in graded if not students or s in set(students)]
@@ -72,11 +73,17 @@ def feedback(course: Course, assignment: str, students=None, progress: bool = Tr
     write_penalties(course, assignment, todo)
     api = course.api()
     pages = []
-    for student in tqdm(todo, desc=f"feedback {assignment}", unit="student", disable=not progress):
-        result = api.generate_feedback(assignment, student, force=True)
-        if not result.get("success"):
-            raise RuntimeError(f"generate_feedback for {student} failed:\n{result.get('error') or result.get('log')}")
-        pages += sorted(course.folder("feedback", student, assignment).glob("*.html"))
+    with Progress(len(todo), f"feedback {assignment}", progress) as bar:
+        for student in todo:
+            start = time.perf_counter()
+            result = api.generate_feedback(assignment, student, force=True)
+            if not result.get("success"):
+                raise RuntimeError(f"generate_feedback for {student} failed:\n{result.get('error') or result.get('log')}")
+            mine = sorted(course.folder("feedback", student, assignment).glob("*.html"))
+            pages += mine
+            seconds = time.perf_counter() - start
+            bar.step(clean(student, 40), f"{len(mine)} page{'s' if len(mine) != 1 else ''}  {seconds:.1f} s",
+                     f"{seconds:.1f} s")
     return pages
 
 
@@ -144,9 +151,10 @@ def cmd_collect(course: Course, args) -> int:
     if (args.download is None) == (args.exchange is None):
         raise ValueError("collect needs an LMS download or --exchange (one of them)")
     if args.exchange is not None:
-        result = collect_exchange(course, assignment, notebook, args.exchange or None, replace=args.replace)
+        result = collect_exchange(course, assignment, notebook, args.exchange or None, replace=args.replace,
+                                  progress=True)
     else:
-        result = collect(course, args.download, assignment, notebook, replace=args.replace)
+        result = collect(course, args.download, assignment, notebook, replace=args.replace, progress=True)
     for p in result.placed:
         print(f"  {clean(p.student, 20):<20} {p.action:<9}<- {p.source}  [{p.reason}]")
     for s in result.skipped:
@@ -171,9 +179,12 @@ def cmd_autograde(course: Course, args) -> int:
 
         os.environ[SANDBOX_ENV] = "none"
     assignment = course.assignment(args.assignment)
-    run = autograde(course, assignment, args.student, args.jobs, release=release)
+    run = autograde(course, assignment, args.student, args.jobs, release=release, force=args.force)
     bad = run.not_graded
-    print(f"autograded {len(run.reports) - len(bad)} of {len(run.reports)} submissions in {run.seconds:.1f} s")
+    skipped = len(run.skipped)
+    print(f"autograde {assignment}: {len(run.graded)} graded, {skipped} skipped"
+          + (" (unchanged since their last grading; --force grades them again)" if skipped else "")
+          + f", {len(bad)} not graded, of {len(run.reports)} submissions in {run.seconds:.1f} s", flush=True)
     for r in bad:
         tries = f" (tried {r.attempts} times)" if r.attempts > 1 else ""
         print(f"  NOT GRADED {r.student}{tries}: {r.cause}", file=sys.stderr)
@@ -267,6 +278,9 @@ def _parser() -> argparse.ArgumentParser:
     p = add("autograde", cmd_autograde, "grade every submission (protected), not graded ones with the cause")
     p.add_argument("--student", action="append", help="only this student (repeatable)")
     p.add_argument("--jobs", type=int, default=None, help="parallel workers (default: CPU cores)")
+    p.add_argument("--force", action="store_true",
+                   help="grade again the submissions whose notebook, course files and grading code are "
+                        "unchanged since they were graded (skipped otherwise)")
     p.add_argument("--no-sandbox", action="store_true",
                    help="without bubblewrap (grades are then not protected; the summary says so)")
     add("status", cmd_status, "every student: submitted, late, missing, not graded; scores and penalties")
