@@ -24,6 +24,7 @@ everything else goes into ./.venv.
 from __future__ import annotations
 
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -76,7 +77,22 @@ def main(argv: list[str]) -> int:
     ensure_env("test")
     if cmd == "--commands":
         return run([PY, "-m", "labkit.course", "--help"], cwd=ROOT)
-    return run([PY, "-m", "labkit.course", *argv], cwd=ROOT)
+    return course_command(argv)
+
+
+def course_command(argv: list[str]) -> int:
+    """``python -m labkit.course ARGV`` in the checkout. On Unix this process becomes it (exec),
+    so the pid the instructor sees is the command's own: a signal to it (Ctrl-C, kill, kill -9)
+    stops the command and, with it, everything the command started, instead of leaving it
+    running behind a killed lab.py."""
+    cmd = [str(PY), "-m", "labkit.course", *argv]
+    if os.name != "posix":
+        return run(cmd, cwd=ROOT)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.chdir(ROOT)
+    os.execv(cmd[0], cmd)
+    return 1  # not reached
 
 
 if __name__ == "__main__":
