@@ -27,7 +27,7 @@ from traitlets import Bool, Dict, Float, Int, Unicode
 from traitlets.config import Configurable
 from traitlets.config.loader import PyFileConfigLoader
 
-from labkit.course.text import format_timestamp, parse_timestamp, parse_utc
+from labkit.course.text import clean, format_timestamp, parse_timestamp, parse_utc
 
 __all__ = ["Course", "LabCourse", "CourseBusy", "default_root", "SETTINGS_ONLY_ENV", "CONFIG_FILE", "LOCK_FILE"]
 
@@ -96,7 +96,7 @@ def _holder(fd: int) -> tuple[int | None, str]:
             cmd = fh.read().replace(b"\0", b" ").decode("utf-8", "replace").strip()
     except OSError:
         cmd = ""
-    return pid, cmd
+    return pid, clean(cmd, 160)
 
 
 def default_root() -> Path:
