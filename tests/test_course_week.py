@@ -345,7 +345,9 @@ def test_week_late_penalty_manual_grade_and_lms_exports(root, notebooks, tmp_pat
         gb.db.commit()
     assert grades.scores(root, ASSIGNMENT)["s003"].final == 2.0  # counts before any re-grade
 
-    autograde(root, ASSIGNMENT, jobs=2, progress=False, students=["s002", "s003"], release=release)
+    # force: s003's notebook is unchanged (its re-grade would be skipped), and nbgrader's
+    # autograde --force must keep the manual grade
+    autograde(root, ASSIGNMENT, jobs=2, progress=False, students=["s002", "s003"], release=release, force=True)
     with root.gradebook() as gb:
         grade = gb.find_grade("p1_visible", "problems", ASSIGNMENT, "s003")
         assert grade.manual_score == 2.0 and grade.auto_score == 0  # kept by nbgrader's autograde --force

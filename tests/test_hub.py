@@ -142,7 +142,7 @@ def test_release_fetch_submit_collect_autograde_feedback(hub):
         assert (root / "submitted" / user / ASSIGNMENT / "submission_secret.txt").is_file()
 
     out = _run([*course, "autograde", "--course", root, "--jobs", "2"], REPO)
-    assert "autograded 2 of 2" in out, out
+    assert "2 graded, 0 skipped, 0 not graded, of 2 submissions" in out, out
     _run([*course, "feedback", "--course", root], REPO)
     _run([*nbg, "release_feedback", ASSIGNMENT], root)
 

@@ -225,7 +225,7 @@ def test_the_ik_kind_goes_through_release_and_autograde(tmp_path):
                 cell.source = body
         nbformat.write(nb, downloads / f"{student}.ipynb")
     assert "collected 3" in _lab("collect", "--course", root, downloads)
-    assert "autograded 3 of 3" in _lab("autograde", "--course", root)
+    assert "3 graded, 0 skipped, 0 not graded, of 3 submissions" in _lab("autograde", "--course", root)
 
     _lab("export", "--course", root)
     with open(root / "grades.csv", newline="") as fh:

@@ -93,7 +93,7 @@ def test_a_second_graded_assignment_goes_through_the_course_commands(tmp_path):
     assert "collected 2" in out
 
     out = _lab("autograde", "--course", root)
-    assert "autograded 2 of 2" in out
+    assert "2 graded, 0 skipped, 0 not graded, of 2 submissions" in out
 
     _lab("export", "--course", root)
     with open(root / "grades.csv", newline="") as fh:
