@@ -237,10 +237,17 @@ def _worker_grade(assignment: str, student: str) -> tuple[str, bool, str, bool, 
     return student, ok, cause, retry, time.perf_counter() - start
 
 
+@contextlib.contextmanager
 def _pool(root, jobs: int):
+    """``jobs`` workers; an interrupted run (Ctrl-C) does not wait for the submissions in flight."""
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    return cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init,
-                                  initargs=(str(root), os.getpid()))
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(str(root), os.getpid()))
+    try:
+        yield pool
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 # --------------------------------------------------------------------------- the run

@@ -179,7 +179,13 @@ def cmd_autograde(course: Course, args) -> int:
 
         os.environ[SANDBOX_ENV] = "none"
     assignment = course.assignment(args.assignment)
-    run = autograde(course, assignment, args.student, args.jobs, release=release, force=args.force)
+    try:
+        run = autograde(course, assignment, args.student, args.jobs, release=release, force=args.force)
+    except KeyboardInterrupt:
+        print("\nautograde interrupted: the submissions finished are recorded; `python3 lab.py autograde` "
+              "grades the rest", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(130)  # at once: the workers get SIGKILL as this process ends (nothing waits for them)
     bad = run.not_graded
     skipped = len(run.skipped)
     print(f"autograde {assignment}: {len(run.graded)} graded, {skipped} skipped"
