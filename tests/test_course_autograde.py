@@ -290,3 +290,15 @@ def test_a_run_killed_mid_class_leaves_nothing_running_and_the_next_finishes_it(
     st = grades.status(Course(root), ASSIGNMENT)
     assert {r.student for r in st.rows if r.state == "submitted" and r.not_graded is None} == set(students)
     assert set(json.loads((root / resume.STATE_FILE).read_text())[ASSIGNMENT]) == set(students)
+
+
+def test_collect_in_a_log_writes_a_line_per_student(tmp_path, capsys):
+    root = make_course(tmp_path / "course", ())
+    downloads = tmp_path / "downloads"
+    downloads.mkdir()
+    for sid in ("ann", "bob"):
+        shutil.copy(root / "source" / ASSIGNMENT / "problems.ipynb", downloads / f"{sid}.ipynb")
+    assert main(["collect", "--course", str(root), str(downloads)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[:2] == ["[1/2] ann  new", "[2/2] bob  new"], out
+    assert any(line.startswith("collected 2 submissions") for line in out)
