@@ -94,7 +94,7 @@ def main() -> int:
         for mode in ("bubblewrap",) + (() if args.no_compare else ("none",)):
             os.environ[SANDBOX_ENV] = mode
             t0 = time.perf_counter()
-            run = autograde(course, ASSIGNMENT, jobs=jobs, progress=True, release=release)
+            run = autograde(course, ASSIGNMENT, jobs=jobs, progress=True, release=release, force=True)
             walls[mode] = time.perf_counter() - t0
             table = grades.scores(course, ASSIGNMENT)
             for sid, report in run.reports.items():
