@@ -256,13 +256,14 @@ def test_a_cell_that_ignores_the_interrupt_is_ended_after_the_notebook_time(tmp_
 @needs_bwrap
 def test_a_flood_of_tracebacks_is_cut(tmp_path):
     # 64 KiB for the whole notebook: 60 error outputs (each a real traceback and a 4 kB
-    # message: 240 kB if nothing cut them), an exception whose message alone is 5 MB, a
-    # traceback printed to stderr 500 times, then a cell that prints normally.
+    # message: 240 kB if nothing cut them), an exception whose message alone is 2 MB (under
+    # the transport's cap: it arrives, and is cut), a traceback printed to stderr 500 times,
+    # then a cell that prints normally.
     cells = [
         "def deep(n):\n    return deep(n - 1) if n else 1 / 0\n"
         "for _ in range(60):\n    try:\n        deep(3)\n    except ZeroDivisionError as exc:\n"
         "        exc.args = ('y' * 4000,)\n        get_ipython().showtraceback()",
-        "raise ValueError('x' * 5_000_000)",
+        "raise ValueError('x' * 2_000_000)",
         "import traceback\ntry:\n    deep(20)\nexcept ZeroDivisionError:\n"
         "    for _ in range(500):\n        traceback.print_exc()",
         "print('still here')",
@@ -310,3 +311,33 @@ def test_the_report_names_the_memory_limit_when_a_notebook_hits_it(tmp_path):
     assert report["whole_sandbox"] == CGROUP_KIND
     assert "memory" in report["hit"] and report["oom_kills"] >= 1
     assert any("320 MiB" in n for n in report["notes"])
+
+
+_HUGE_PRINT = """
+import json, resource, sys, tempfile
+from pathlib import Path
+sys.path.insert(0, "tests")
+import test_grading_limits as t
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+try:
+    t.execute(Path(tempfile.mkdtemp()), ["print('x' * 200_000_000)", "print('after')"], timeout=10)
+    ended = ""
+except Exception as exc:  # the cell's answer never arrives whole: its kernel is ended
+    ended = str(exc)
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"grown_mb": (after - before) / 1024, "ended": ended}))
+"""
+
+
+@needs_bwrap
+def test_a_message_past_the_cap_is_refused_at_the_transport():
+    # 200 MB in one stdout message: ZMQ drops it before the grader receives it, so the grading
+    # process does not grow by its size (decoded, it would grow by several times that); the
+    # cell is ended at its time limit like one that never answers (in a grading run, the
+    # notebook is then run again without it).
+    done = subprocess.run([sys.executable, "-c", _HUGE_PRINT], capture_output=True, text=True, timeout=240,
+                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["grown_mb"] < 100, out
+    assert "cell 0" in out["ended"], out

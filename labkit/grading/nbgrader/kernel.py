@@ -13,6 +13,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import zmq
+import zmq.asyncio
 from jupyter_client.manager import AsyncKernelManager
 
 import labkit
@@ -63,15 +65,25 @@ class SandboxedKernelManager(AsyncKernelManager):
     """
 
     def __init__(self, *args, scratch: str, sandbox: _sandbox.Sandbox | None, grading_env: dict,
-                 cgroup: _sandbox.Cgroup | None = None, **kw):
+                 cgroup: _sandbox.Cgroup | None = None, max_message_bytes: int = 0, **kw):
         runtime = os.path.join(scratch, "runtime")
         kw.setdefault("transport", "ipc")
         kw.setdefault("connection_file", os.path.join(runtime, "kernel.json"))
         super().__init__(*args, **kw)
         self._sandbox, self._grading_env, self._cgroup = sandbox, grading_env, cgroup
+        self._max_message = int(max_message_bytes)
         # A signal would reach bubblewrap, not the kernel inside it: interrupt by message
         # (ipykernel then interrupts itself), so a cell that never ends is stopped.
         self.kernel_spec.interrupt_mode = "message"
+
+    def client(self, **kwargs):
+        """The grader's client of this kernel: ZMQ refuses a message larger than
+        ``max_message_bytes`` at the transport, before the grader receives or decodes it."""
+        if self._max_message > 0 and "context" not in kwargs:
+            context = zmq.asyncio.Context()
+            context.setsockopt(zmq.MAXMSGSIZE, self._max_message)
+            kwargs["context"] = context
+        return super().client(**kwargs)
 
     async def _async_launch_kernel(self, kernel_cmd, **kw):
         # The kernel inherits none of the grader's descriptors: not its terminal, not the

@@ -134,7 +134,11 @@ class LimitedExecute(Execute):
     def create_kernel_manager(self):
         kn = self.kernel_name or self.nb.metadata.get("kernelspec", {}).get("name") or "python3"
         self.kernel_name = kn
-        self.km = SandboxedKernelManager(kernel_name=kn, config=self.config, **self._grading)
+        # A message far past the whole notebook's output budget could never be kept: ZMQ drops
+        # it before the grader reads a byte of it (8 MiB more leave room for an error reply,
+        # whose traceback is cut only once it has arrived).
+        self.km = SandboxedKernelManager(kernel_name=kn, config=self.config,
+                                         max_message_bytes=4 * self.max_output_kb * 1024 + (8 << 20), **self._grading)
         return self.km
 
     # ---------------------------------------------------------------- time
