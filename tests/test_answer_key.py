@@ -4,9 +4,10 @@ A student-like tree is labkit without its instructor-only modules (the course pa
 the trusted side of grading, the answer key among them). In a fresh interpreter that sees
 only that tree, every module is imported and searched for a Chain or an array equal to
 Problem 1's screws or home pose (for a few lengths L); the expected data shipped with it
-must hold no entry of them, nor of the visible expected results, in plain text; and the
-visible checks still work there: a right solution passes, typical wrong ones get their
-diagnosis, an unwritten one is told so.
+must hold no entry of them, nor of the visible expected results, in plain text, and no
+digest of anything smaller than a whole result (an entry, a column, one joint's screw, M
+alone), each a memory-hard scrypt digest; and the visible checks still work there: a right
+solution passes, typical wrong ones get their diagnosis, an unwritten one is told so.
 """
 
 from __future__ import annotations
@@ -235,6 +236,13 @@ def test_the_expected_data_holds_no_answer_in_plain_text(student_tree):
     # Every number is a tolerance, a bin width, or an offset inside a bin, [0, q) (besides the
     # file's format, 1, and the number of joints, 6).
     allowed = {float(b["tol"]) for b in blocks} | {float(b["q"]) for b in blocks} | {float(data["format"]), 6.0}
+    allowed |= {float(v) for b in blocks for v in b["kdf"].values()}
+    # The screw check's configurations are the notebook's visible ones (shown there as well).
+    probes = data["references"]["six_r"]["screws"]["probes"]
+    visible = [list(np.radians(d)) for d in CONFIGS_DEG.values()]
+    assert [p["label"] for p in probes] == list(CONFIGS_DEG)
+    assert all(np.allclose(p["theta"], t) for p, t in zip(probes, visible))
+    allowed |= {float(t) for p in probes for t in p["theta"]}
     q = max(float(b["q"]) for b in blocks)
     stray = [x for x in _numbers(data) if x not in allowed and not 0 <= x < q]
     assert stray == [], f"numbers outside [0, q) in the expected data: {stray[:10]}"
@@ -244,11 +252,35 @@ def test_the_expected_data_holds_no_answer_in_plain_text(student_tree):
         if abs(x) > 1e-3 and abs(x - round(x)) > 1e-3:
             for s in {repr(float(x)), f"{x:.3f}", f"{x:.4f}", f"{x:.6f}", f"{x:g}"}:
                 assert s not in texts, (x, s)
-    # The angles of the configurations are not there either (cases are named by salted digests).
-    for deg in CONFIGS_DEG.values():
-        for t in np.radians(deg):
-            if t:
-                assert f"{t:.4f}" not in text
+    # The pose and Jacobian cases are named by salted digests, not by their angles.
+    for kind in ("pose", "jacobian"):
+        block = json.dumps(data["references"]["six_r"][kind])
+        for deg in CONFIGS_DEG.values():
+            for t in np.radians(deg):
+                if t:
+                    assert f"{t:.4f}" not in block
+
+
+def test_the_expected_data_holds_no_digest_of_a_part(student_tree):
+    """A digest guards a whole result, so a guess must get every entry right at once: no digest
+    of one entry, a column, one joint's screw, and none of M or S_list (small integers)."""
+    from labkit.grading.digests import Kdf
+
+    path = student_tree / "labkit" / "grading" / "expected_data" / "lab2_problems.json"
+    ref = json.loads(path.read_text(encoding="utf-8"))["references"]["six_r"]
+    assert set(ref["screws"]) == {"salt", "tol", "q", "kdf", "joint_types", "probes"}
+    assert ref["screws"]["joint_types"] == ["revolute"] * 6
+    shapes = [np.shape(p["offsets"]) for p in ref["screws"]["probes"]]
+    for kind, shape in (("pose", (4, 4)), ("jacobian", (6, 6))):
+        for case in ref[kind]["cases"].values():
+            assert set(case) == {"groups", "advice"}
+            shapes += [np.shape(g["offsets"]) for g in case["groups"]]
+            assert all(np.shape(g["offsets"]) == shape for g in case["groups"])
+            assert "value" in case["groups"][0]["digests"]
+    assert set(shapes) == {(4, 4), (6, 6)}
+    for block in (ref["pose"], ref["jacobian"], ref["screws"]):
+        kdf = Kdf.from_json(block["kdf"])
+        assert kdf.memory >= 16 << 20       # memory-hard: at least 16 MiB per guess
 
 
 def test_visible_checks_work_in_the_student_tree(student_tree):
@@ -289,7 +321,7 @@ def test_build_is_reproducible_and_refuses_hidden_configurations_in_a_release(tm
     arm = six_r()
     problem = grading.PoseProblem(ref)
     cases = problem.cases(grading.named_configs(CONFIGS_DEG))
-    assert all(problem.answer(c).entries_ok(arm.fk(c.args[0])).all() for c in cases)
+    assert all(problem.answer(c).matches(arm.fk(c.args[0])) for c in cases)
     # A release whose test cell draws hidden configurations is refused (they would be public).
     nb_path = course / "release" / "lab2_problems" / "problems.ipynb"
     nb = json.loads(nb_path.read_text(encoding="utf-8"))

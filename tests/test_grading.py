@@ -706,13 +706,26 @@ def _variants():
                  lambda th: jac_mr(th)[[3, 4, 5, 0, 1, 2]], lambda th: jac_mr(th).T,
                  lambda th: mr.JacobianSpace(S_plus, th), lambda th: mr.JacobianSpace(S_v4, th),
                  lambda th: S6.copy(), jac_upto(0), jac_upto(1), jac_upto(2), lambda th: jac_upto(6)(th)]
-    screws = [lambda: (M6, S6), lambda: (M6, S_v4), lambda: (M6, S_flip), lambda: (M6, S6[[3, 4, 5, 0, 1, 2]]),
-              lambda: (M6, S6.T.copy()), lambda: (np.eye(4), S6), lambda: (M6, 2 * S6), lambda: (S6, M6)]
+    # Each wrong screw table with what both ways of judging it say (the answer key entry by
+    # entry; the expected data by properties and by the poses the table gives).
+    screws = [(lambda: (M6, S6), "M and all 6 screws are right"),
+              (lambda: (M6, S_v4), "joint 4: v has the wrong sign"),
+              (lambda: (M6, S_flip), "joint 3: "),
+              (lambda: (M6, S6[[3, 4, 5, 0, 1, 2]]), "omega and v are swapped"),
+              (lambda: (M6, S6.T.copy()), "the screws are in the rows of S_list"),
+              (lambda: (np.eye(4), S6), "M's position is wrong|M is wrong"),
+              (lambda: (M6, 2 * S6), "joint 1: omega has "),
+              (lambda: (S6, M6), "returns (S_list, M)")]
     return poses, jacobians, screws
 
 
 def _causes(message: str) -> list[str]:
     return [ln for ln in message.splitlines() if ln.startswith(("Likely cause", "Or:"))]
+
+
+#: The hints that read single entries (rotation block, omega rows, column 1): only with the answer key.
+_ENTRY_HINTS = ("the orientation is right but", "the position is right but", "the omega rows are right",
+                "column 1 (= S1) is right", "even column 1 is off")
 
 
 def test_expected_data_judges_as_the_answer_key_does():
@@ -733,12 +746,19 @@ def test_expected_data_judges_as_the_answer_key_does():
             a = key.judge("f", cases, calls, 5, 15)
             b = digests.judge("f", cases, calls, 5, 15)
             assert (a.ok, a.cases_ok) == (b.ok, b.cases_ok), (a.message, b.message)
-            assert _causes(a.message) == _causes(b.message), (a.message, b.message)
-    for fn in screws:
+            # The known mistakes are named alike; hints that read single entries (rotation right,
+            # a column right) need the answer key.
+            key_only = [c for c in _causes(a.message) if c not in _causes(b.message)]
+            assert all(any(h in c for h in _ENTRY_HINTS) for c in key_only), (a.message, b.message)
+            assert set(_causes(b.message)) <= set(_causes(a.message)), (a.message, b.message)
+            assert "wrong entries" not in b.message
+    for fn, words in screws:
         calls = run_calls(fn, [()])
         a = ScrewsProblem(SIX_R).judge("s", [None], calls, 5, 5)
         b = ScrewsProblem(data).judge("s", [None], calls, 5, 5)
-        assert a.message == b.message
+        assert a.ok == b.ok, (a.message, b.message)
+        for v in (a, b):
+            assert any(w in v.message for w in words.split("|")), (words, v.message)
     # A configuration the data does not hold cannot be judged without the answer key.
     other = grading.named_configs({"z": [1, 2, 3, 4, 5, 6]})
     with pytest.raises(CheckFailed, match="cannot be checked at z"):
@@ -746,17 +766,24 @@ def test_expected_data_judges_as_the_answer_key_does():
 
 
 def test_digests_accept_within_tol_and_never_beyond_three_tol():
-    from labkit.grading.expected import EntryDigests, WholeDigest
+    from labkit.grading.digests import KDF, DigestGroup, digest_groups
 
     rng = np.random.default_rng(5)
     tol = 1e-6
-    x = rng.uniform(-3, 3, (40, 4))
-    entries = EntryDigests.make(b"salt", "test", 4 * tol, x)
-    whole = WholeDigest.make(b"salt", "whole", 4 * tol, x)
-    for _ in range(20):
+    x = rng.uniform(-3, 3, (4, 4))
+    alt = x + 0.1
+    groups = digest_groups(b"salt", "test", 4 * tol, {"value": x, "mistake": alt})
+    value = groups[0]
+    for _ in range(5):
         near = x + rng.uniform(-tol, tol, x.shape)
-        assert entries.entries_ok(near).all() and whole.matches(near)
-        far = x + rng.choice([-1, 1], x.shape) * rng.uniform(3.0001 * tol, 1e-3, x.shape)
-        assert not entries.entries_ok(far).any() and not whole.matches(far)
-    assert not entries.entries_ok(x * np.nan).any() and not whole.matches(x[:3])
-    assert np.all((entries.offsets >= 0) & (entries.offsets < 4 * tol))
+        assert value.which(near) == ["value"]
+        one = x.copy()
+        one[rng.integers(4), rng.integers(4)] += rng.choice([-1, 1]) * rng.uniform(3.0001 * tol, 1e-3)
+        assert not value.matches(one)            # one entry off is enough: the digest is of the whole
+    assert any(g.which(alt + 1e-12) == ["mistake"] for g in groups)
+    assert not value.matches(x * np.nan) and not value.matches(x[:3])
+    assert np.all((value.offsets >= 0) & (value.offsets < 4 * tol))
+    # The digest is memory-hard: scrypt with at least 16 MiB per evaluation.
+    assert KDF.memory >= 16 << 20
+    back = DigestGroup.from_json(b"salt", value.context, 4 * tol, value.to_json(), KDF)
+    assert back.matches(x)

@@ -15,26 +15,32 @@ A graded test cell names its reference by string::
 What the expected data holds, for each visible configuration of each named check (and
 nothing for hidden configurations, which a release does not contain):
 
-* one salted SHA-256 digest per **entry** of the expected result, of that entry quantised:
-  with ``q = 4 * tol`` and an offset ``o`` chosen at build time so that the expected value
-  ``x`` lies in the middle half of its bin (``(x - o) / q = m + u``, ``u`` in ``[1/4, 3/4]``),
-  the digest is of the bin number ``m``. A student's value ``y`` is accepted when
-  ``floor((y - o) / q) == m``: always when ``|y - x| <= tol``, never when ``|y - x| > 3 tol``;
+* one digest of the **whole** expected result, quantised: with ``q = 4 * tol`` and offsets
+  ``o`` chosen at build time so that each expected entry ``x`` lies in the middle half of its
+  bin (``(x - o) / q = m + u``, ``u`` in ``[1/4, 3/4]``), the digest is scrypt (a memory-hard
+  function, :class:`~labkit.grading.digests.Kdf`) of all the bin numbers ``m`` together.
+  A student's ``y`` is accepted when every ``floor((y - o) / q)`` is ``m``: always when each
+  ``|y - x| <= tol``, never when one ``|y - x| > 3 tol``;
 * for each known mistake (degrees for radians, a transposed rotation, body screws, one
-  joint's sign, ...), one digest of the whole mistaken result, quantised the same way with
-  offsets of its own, so the feedback can still name the mistake;
-* for a screw table, the same per entry of ``M`` and ``S_list`` (so the feedback names the
-  joint and whether omega or v is off), and a digest of each ``v``'s direction.
+  joint's sign, ...), one digest of the whole mistaken result, with the same offsets where
+  the mistaken result lies well inside those bins (else offsets of its own), so one scrypt
+  evaluation of a student's result tells whether it is right and, if not, which mistake;
+* for a screw table, no digest of ``M`` or ``S_list``: the joints' types, and the notebook's
+  visible configurations (their labels and angles, as the notebook shows them) with a digest
+  of the expected pose at each. The check tests properties (M a rigid transform, unit
+  omegas at right angles to v) and that the student's own ``M`` and ``S_list`` give those
+  poses.
 
 The digests themselves are :mod:`labkit.grading.digests`; the kinds of check, the keys of
 the file, :class:`~labkit.grading.kinds.ProblemKind`.
 
-The file holds digests, offsets in ``[0, q)`` and the tolerances: no expected entry in plain
-text. It is not a secret either: anyone can test a guess against a per-entry digest, which
-tells no more than the visible check itself would tell a student who queries it entry by
-entry; it makes the answer not one ``print`` away. The grade does not rest on it: the
-trusted grader judges hidden configurations, drawn from the course secret, that no student
-sees.
+The file holds digests, offsets in ``[0, q)``, the tolerances, scrypt's parameters and the
+screw check's configurations: no expected entry in plain text, and no digest of one entry or
+of a small part (a column, a joint) either. It is not a secret: anyone can test a guess of a
+whole result against its digest offline; what that costs (a guess of every entry together,
+one scrypt evaluation each) is measured in docs/grading.md. The grade does not rest on it:
+the trusted grader judges hidden configurations, drawn from the course secret, that no
+student sees.
 
 ``python -m labkit.grading.expected build --assignment NAME [--course DIR]`` (re)writes the
 data of one assignment from its release notebooks; the course's ``release`` command calls
@@ -54,20 +60,23 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit.grading.digests import DigestAnswer, DigestScrews, EntryDigests, WholeDigest, case_key
+from labkit.grading.digests import KDF, DigestAnswer, DigestGroup, DigestScrews, Kdf, Probe, case_key, digest_groups
 from labkit.grading.kinds import ProblemKind
 from labkit.grading.plans import planning
 from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
 from labkit.grading.rules import python_source
 
-__all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "EntryDigests",
-           "WholeDigest", "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR"]
+__all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "DigestGroup",
+           "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR", "PROBE_TOL_FACTOR"]
 
 #: Where the expected data of each assignment is stored (``<assignment>.json``).
 DATA_DIR = Path(__file__).resolve().with_name("expected_data")
 #: Bin width of the quantisation, in units of the problem's tolerance.
 BIN_FACTOR = 4
-FORMAT = 1
+#: A screw table's poses are compared with this many times its tolerance: an entry of M or
+#: S_list off by ``tol`` moves the pose by up to some ``n * (1 + |p|) * tol``.
+PROBE_TOL_FACTOR = 50
+FORMAT = 2
 _KINDS = tuple(ProblemKind)
 
 
@@ -151,17 +160,15 @@ class ExpectedReference:
         """The answer of a ``kind`` check (``"pose"`` / ``"jacobian"``) at ``theta``, or None
         when the data does not hold that configuration (a hidden or changed one)."""
         for b in self._block(kind, tol):
-            salt, q = bytes.fromhex(b["salt"]), float(b["q"])
+            salt, q, kdf = bytes.fromhex(b["salt"]), float(b["q"]), Kdf.from_json(b["kdf"])
             ctx = f"{self.name}|{kind}"
             key = case_key(salt, ctx, theta)
             case = b["cases"].get(key)
             if case is None:
                 continue
             base = f"{ctx}|{key}"
-            entries = EntryDigests.from_json(salt, base + "|value", q, case["value"])
-            mistakes = [(m["key"], m["advice"], WholeDigest.from_json(salt, f"{base}|{m['key']}", q, m))
-                        for m in case["mistakes"]]
-            return DigestAnswer(entries, mistakes)
+            groups = [DigestGroup.from_json(salt, f"{base}|g{k}", q, g, kdf) for k, g in enumerate(case["groups"])]
+            return DigestAnswer(groups, case["advice"])
         return None
 
     def varies(self, kind: ProblemKind | str, tol: float) -> bool:
@@ -170,11 +177,12 @@ class ExpectedReference:
 
     def screws(self, tol: float) -> DigestScrews:
         b = self._block(ProblemKind.SCREWS, tol)[-1]
-        salt, q, ctx = bytes.fromhex(b["salt"]), float(b["q"]), f"{self.name}|{ProblemKind.SCREWS}"
-        vdir = [None if d is None else WholeDigest.from_json(salt, f"{ctx}|vdir{i}", q, d)
-                for i, d in enumerate(b["vdir"])]
-        return DigestScrews(EntryDigests.from_json(salt, ctx + "|M", q, b["M"]),
-                            EntryDigests.from_json(salt, ctx + "|S", q, b["S"]), vdir)
+        salt, q, kdf = bytes.fromhex(b["salt"]), float(b["q"]), Kdf.from_json(b["kdf"])
+        ctx = f"{self.name}|{ProblemKind.SCREWS}"
+        probes = [Probe(str(p["label"]), np.array(p["theta"], dtype=float),
+                        DigestGroup.from_json(salt, f"{ctx}|probe{k}|g0", q, p, kdf))
+                  for k, p in enumerate(b["probes"])]
+        return DigestScrews([str(t) for t in b["joint_types"]], probes, float(b["tol"]))
 
 
 # =========================================================================== build (instructor side)
@@ -213,18 +221,16 @@ def plan_release(nb) -> list:
     return out
 
 
-def _case_block(salt: bytes, name: str, kind: ProblemKind, problem, cases) -> dict:
+def _case_block(salt: bytes, name: str, kind: ProblemKind, problem, cases, kdf: Kdf = KDF) -> dict:
     """The digests of one named pose/Jacobian check at its visible cases."""
     q = BIN_FACTOR * problem.tol
     ctx = f"{name}|{kind}"
     out, values = {}, []
     for case in cases:
-        answer = problem.answer(case)
-        x = answer.value
+        x = problem.answer(case).value
         values.append(x)
         key = case_key(salt, ctx, case.args[0])
-        base = f"{ctx}|{key}"
-        mistakes = []
+        results, advice = {"value": x}, {}
         for m in problem.mistakes:
             try:
                 with np.errstate(all="ignore"):
@@ -234,25 +240,33 @@ def _case_block(salt: bytes, name: str, kind: ProblemKind, problem, cases) -> di
             # A mistake that gives the right answer here cannot explain a wrong one.
             if alt.shape != x.shape or not np.all(np.isfinite(alt)) or np.max(np.abs(alt - x)) <= 3 * problem.tol:
                 continue
-            sig = WholeDigest.make(salt, f"{base}|{m.key}", q, alt)
-            mistakes.append({"key": m.key, "advice": m.advice, **sig.to_json()})
-        out[key] = {"value": EntryDigests.make(salt, base + "|value", q, x).to_json(), "mistakes": mistakes}
+            results[m.key], advice[m.key] = alt, m.advice
+        groups = digest_groups(salt, f"{ctx}|{key}", q, results, kdf)
+        out[key] = {"groups": [g.to_json() for g in groups], "advice": advice}
     varies = any(np.max(np.abs(v - values[0])) > problem.tol for v in values[1:])
-    return {"salt": salt.hex(), "tol": problem.tol, "q": q, "varies": bool(varies), "cases": out}
+    return {"salt": salt.hex(), "tol": problem.tol, "q": q, "kdf": kdf.to_json(), "varies": bool(varies),
+            "cases": out}
 
 
-def _screws_block(salt: bytes, name: str, problem) -> dict:
+def _probe_configs(salt: bytes, n: int, visible: list) -> list[tuple[str, np.ndarray]]:
+    """Where a screw table's poses are checked: the visible configurations of the pose checks
+    of the same reference (label, theta), else home and two drawn from the salt."""
+    if visible:
+        return [(c.label, np.asarray(c.args[0], dtype=float)) for c in visible]
+    rng = np.random.default_rng(int.from_bytes(salt[:8], "little"))
+    return [("home", np.zeros(n))] + [(f"probe {k}", np.radians(np.round(rng.uniform(-150, 150, n))))
+                                      for k in (1, 2)]
+
+
+def _screws_block(salt: bytes, name: str, problem, visible: list, kdf: Kdf = KDF) -> dict:
     chain, tol = problem.chain, problem.tol
-    q, ctx = BIN_FACTOR * tol, f"{name}|{ProblemKind.SCREWS}"
-    S = np.asarray(chain.S_list, dtype=float)
-    vdir = []
-    for i in range(S.shape[1]):
-        v = S[3:, i]
-        norm = float(np.linalg.norm(v))
-        vdir.append(None if norm <= tol else WholeDigest.make(salt, f"{ctx}|vdir{i}", q, v / norm).to_json())
-    return {"salt": salt.hex(), "tol": tol, "q": q,
-            "M": EntryDigests.make(salt, ctx + "|M", q, chain.M).to_json(),
-            "S": EntryDigests.make(salt, ctx + "|S", q, S).to_json(), "vdir": vdir}
+    q, ctx = BIN_FACTOR * PROBE_TOL_FACTOR * tol, f"{name}|{ProblemKind.SCREWS}"
+    probes = []
+    for k, (label, theta) in enumerate(_probe_configs(salt, chain.n, visible)):
+        group = digest_groups(salt, f"{ctx}|probe{k}", q, {"value": chain.fk(theta)}, kdf)[0]
+        probes.append({"label": label, "theta": [float(t) for t in theta], **group.to_json()})
+    return {"salt": salt.hex(), "tol": tol, "q": q, "kdf": kdf.to_json(),
+            "joint_types": list(chain.joint_types), "probes": probes}
 
 
 def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None) -> Path | None:
@@ -319,8 +333,12 @@ def build(course_root, assignment: str, out_dir: str | os.PathLike | None = None
         ref = refs.setdefault(name, {"title": titles[name][0], "n": titles[name][1]})
         if kind in ref:
             raise ValueError(f"reference {name!r} is checked as a {kind} with two tolerances; use one")
-        ref[kind] = (_screws_block(salt, name, problem) if kind is ProblemKind.SCREWS
-                     else _case_block(salt, name, kind, problem, list(cases.values())))
+        if kind is ProblemKind.SCREWS:
+            visible = [c for (nm, k, _), (_, cs) in sorted(grouped.items(), key=lambda kv: kv[0])
+                       if nm == name and k is ProblemKind.POSE for c in cs.values()]
+            ref[kind] = _screws_block(salt, name, problem, visible)
+        else:
+            ref[kind] = _case_block(salt, name, kind, problem, list(cases.values()))
     if not refs:
         if path.is_file():
             path.unlink()

@@ -2,8 +2,9 @@
 
 :class:`ValueAnswer` is what is known of one case's answer where the reference is at hand
 (the value, and the known mistakes recomputed at the case's arguments); an
-:class:`~labkit.grading.expected.ExpectedReference` gives a ``DigestAnswer`` with the same
-methods. :class:`ArrayProblem` judges ``fn(theta)`` against either: the wrong entries, the
+:class:`~labkit.grading.expected.ExpectedReference` gives a ``DigestAnswer``, which knows a
+result only as a whole (right or not, or a known mistake: ``matches`` instead of
+``entries_ok``), so no entry is named there. :class:`ArrayProblem` judges ``fn(theta)`` against either: the wrong entries, the
 known mistake that reproduces the numbers, a result that does not follow ``theta``, hidden
 configurations counted in fixed words. Its subclasses are in
 :mod:`labkit.grading.problems.kinematics`.
@@ -74,7 +75,7 @@ class _Outcome:
     call: Call
     answer: object | None            # ValueAnswer / DigestAnswer, or None: not known here
     got: np.ndarray | None = None
-    mask: np.ndarray | None = None   # per entry: right
+    mask: np.ndarray | None = None   # per entry: right (None where the answer is known only as a whole)
     problem: str = ""
     ok: bool = False
 
@@ -141,8 +142,11 @@ class ArrayProblem(Problem):
             if call.status is CallStatus.OK:
                 o.got, o.problem = self._result(call.returned, name, shape, echo)
                 if o.got is not None and o.answer is not None:
-                    o.mask = np.asarray(o.answer.entries_ok(o.got), dtype=bool)
-                    o.ok = bool(o.mask.all())
+                    if getattr(o.answer, "whole", False):   # digests: right or not as a whole, no mask
+                        o.ok = bool(o.answer.matches(o.got))
+                    else:
+                        o.mask = np.asarray(o.answer.entries_ok(o.got), dtype=bool)
+                        o.ok = bool(o.mask.all())
             outcomes.append(o)
         unknown = [o for o in outcomes if o.answer is None]
         if unknown:
@@ -276,6 +280,9 @@ class ArrayProblem(Problem):
         return self.expected_reference.varies(self.kind, self.tol)
 
     def wrong_entries(self, o: _Outcome) -> str:
+        if o.mask is None:
+            return (f"    {self.letter} is not the expected result (without the answer key it is compared "
+                    f"as a whole, so no entry is named)")
         idx = [tuple(int(i) for i in ix) for ix in np.argwhere(~o.mask)]
         names = ", ".join(f"{self.letter}[{', '.join(map(str, ix))}]" for ix in idx[:_MAX_ENTRIES])
         more = f" and {len(idx) - _MAX_ENTRIES} more" if len(idx) > _MAX_ENTRIES else ""

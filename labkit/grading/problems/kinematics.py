@@ -125,7 +125,7 @@ class PoseProblem(ArrayProblem):
             else:
                 rot_deg, _ = _rotation_error(o.answer.value[:3, :3], got[:3, :3])
                 out.append(f"    rotation error {fb.amount(rot_deg)} deg, translation error {fb.amount(pos_mm)} mm")
-        else:
+        elif o.mask is not None:
             rot = "right" if o.mask[:3, :3].all() else "wrong"
             pos = "right" if o.mask[:3, 3].all() else "wrong"
             out.append(f"    the rotation block is {rot}, the position is {pos}")
@@ -140,6 +140,8 @@ class PoseProblem(ArrayProblem):
         return out + [self.wrong_entries(o)]
 
     def hidden_detail(self, o):
+        if o.mask is None:
+            return ""
         rot, pos = bool(o.mask[:3, :3].all()), bool(o.mask[:3, 3].all())
         return " (rotation right, position wrong)" if rot and not pos else \
             " (position right, rotation wrong)" if pos and not rot else ""
@@ -157,8 +159,9 @@ class PoseProblem(ArrayProblem):
         if not compared:
             return []
         hints = []
-        rot_ok = all(o.mask[:3, :3].all() for o in compared)
-        pos_ok = all(o.mask[:3, 3].all() for o in compared)
+        masked = all(o.mask is not None for o in compared)
+        rot_ok = masked and all(o.mask[:3, :3].all() for o in compared)
+        pos_ok = masked and all(o.mask[:3, 3].all() for o in compared)
         if rot_ok and not pos_ok:
             hints.append("the orientation is right but the position is not: check the v = -omega x q "
                          "parts of the screws, the translation of each exponential, and the position in M.")
@@ -207,6 +210,8 @@ class JacobianProblem(ArrayProblem):
         return txt
 
     def difference_lines(self, o):
+        if o.mask is None:
+            return [self.wrong_entries(o)]
         desc = []
         for c in range(o.got.shape[1]):
             w_err, v_err = not o.mask[:3, c].all(), not o.mask[3:, c].all()
@@ -215,6 +220,8 @@ class JacobianProblem(ArrayProblem):
         return [f"    wrong columns (joint numbers, 1-based): {', '.join(desc)}"]
 
     def hidden_detail(self, o):
+        if o.mask is None:
+            return ""
         cols = [str(c + 1) for c in range(o.mask.shape[1]) if not o.mask[:, c].all()]
         return f" (columns {', '.join(cols)})" if cols else ""
 
@@ -223,6 +230,8 @@ class JacobianProblem(ArrayProblem):
         if not compared:
             return []
         hints = []
+        if any(o.mask is None for o in compared):   # known only as a whole: no rows or columns to tell
+            return hints
         if all(o.mask[:3].all() for o in compared):
             hints.append("the omega rows are right, the v rows are not: check v = -omega x q in the screws "
                          "and the [p]R block of the adjoint.")
