@@ -44,12 +44,14 @@ __all__ = ["export", "leaks", "INSTRUCTOR_ONLY", "STUDENT_TESTS", "notebook_tabl
            "student_pyproject", "sync_readme_table"]
 
 #: Modules that never reach students (paths relative to the repository root; a trailing
-#: ``/`` is a whole package): the course commands, the trusted side of grading and the
-#: answer key; also the course's modules from before ``labkit/course/`` and this exporter.
+#: ``/`` is a whole package): the course commands, the trusted side of grading, the answer
+#: key and the exercises' worked solutions; also the course's modules from before
+#: ``labkit/course/`` and this exporter.
 INSTRUCTOR_ONLY = (
     "labkit/course/",
     "labkit/grading/trusted.py", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
     "labkit/grading/secret.py", "labkit/grading/harvest.py", "labkit/grading/answers.py",
+    "labkit/practice/solutions.py",
     "labkit/grading/pages.py", "labkit/grading/sanitize.py", "labkit/grading/page_templates/",
     "labkit/course.py", "labkit/gradebook.py", "labkit/lms.py", "labkit/roster.py",
     "labkit/publish.py",

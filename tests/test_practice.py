@@ -1,4 +1,4 @@
-"""labkit.practice: self-checks that print (never raise), fallbacks, the textbook logarithm."""
+"""labkit.practice: self-checks that print (never raise), fallbacks, worked derivations."""
 
 from __future__ import annotations
 
@@ -18,23 +18,15 @@ def blank(*args):
     raise NotImplementedError()
 
 
-def test_textbook_log_passes_its_own_check(capsys):
-    assert "correct in all three cases" in _out(capsys, practice.check_log_so3, practice.log_so3_textbook)
+def test_labkit_log_passes_the_check(capsys):
+    assert "correct in all three cases" in _out(capsys, practice.check_log_so3, lie.log_so3)
 
 
-def test_textbook_log_inverts_exp_away_from_the_edges():
-    rng = np.random.default_rng(3)
-    for _ in range(20):
-        w = rng.normal(size=3)
-        r = w / np.linalg.norm(w) * rng.uniform(0.1, 3.0)
-        np.testing.assert_allclose(practice.log_so3_textbook(lie.exp_so3(r)), r, atol=1e-9)
-
-
-def test_textbook_log_takes_the_largest_diagonal_at_a_half_turn_in_the_xy_plane():
-    R = lie.exp_so3(np.pi * np.array([0.6, 0.8, 0.0]))
-    assert abs(1 + R[2, 2]) < 1e-12                       # 1 + r33 = 2 omega_z^2 = 0
-    r = practice.log_so3_textbook(R)
-    assert np.allclose(np.abs(r), np.pi * np.array([0.6, 0.8, 0.0]), atol=1e-12)
+def test_the_worked_log_is_not_shipped():
+    # The exercise's solution is the instructor's (labkit.practice.solutions, not published).
+    assert not hasattr(practice, "log_so3_textbook")
+    from labkit.practice import lie_checks
+    assert not hasattr(lie_checks, "log_so3_textbook")
 
 
 def _case3_only(R):
@@ -46,11 +38,10 @@ def _case3_only(R):
 
 
 @pytest.mark.parametrize("fn, message", [
-    (lambda R: -practice.log_so3_textbook(R), "the sign is flipped"),
-    (lambda R: practice.log_so3_textbook(R) / max(np.linalg.norm(practice.log_so3_textbook(R)), 1e-300),
-     "unit axis"),
+    (lambda R: -lie.log_so3(R), "the sign is flipped"),
+    (lambda R: lie.log_so3(R) / max(np.linalg.norm(lie.log_so3(R)), 1e-300), "unit axis"),
     (_case3_only, "did not reach case 2"),
-    (lambda R: lie.skew(practice.log_so3_textbook(R)), "3x3 matrix"),
+    (lambda R: lie.skew(lie.log_so3(R)), "3x3 matrix"),
     (lambda R: None, "forget `return`"),
     (lambda R: 1 / 0, "ZeroDivisionError"),
 ])
@@ -64,7 +55,7 @@ def test_r33_column_fails_at_every_half_turn_in_the_xy_plane(capsys):
         c = (np.trace(R) - 1) / 2
         if c <= -1 and R[2, 2] < 1 - 1e-9 and not np.isclose(R[0, 0], 1) and not np.isclose(R[1, 1], 1):
             return np.pi * np.array([R[0, 2], R[1, 2], 1 + R[2, 2]]) / np.sqrt(2 * (1 + R[2, 2]))
-        return practice.log_so3_textbook(R)
+        return lie.log_so3(R)
     out = _out(capsys, practice.check_log_so3, r33_only)
     assert "(0.6, 0.8, 0)" in out and "largest 1 + r_kk" in out
 

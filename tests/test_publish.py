@@ -47,11 +47,15 @@ def test_export_holds_no_solution_hidden_test_or_course_file(tree):
     text = (tree / "notebooks" / "release" / "lab2_problems" / "problems.ipynb").read_text(encoding="utf-8")
     for line in ("-np.cross(w, q)", "lk.adjoint(T) @ S_list[:, i]", "T[:3, 3] = data.site_xpos[site]"):
         assert line not in text, line
+    # Nor the worked solution of an exercise in the student's labkit.
+    shipped = "\n".join(p.read_text(encoding="utf-8") for p in (tree / "labkit").rglob("*.py"))
+    assert "def log_so3_textbook" not in shipped and "(R - R.T) / (2 * np.sin(theta))" not in shipped
 
 
 def test_instructor_only_matches_the_agreed_list():
     agreed = {"labkit/course/", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
-              *(f"labkit/grading/{m}.py" for m in ("trusted", "secret", "harvest", "answers", "pages", "sanitize"))}
+              *(f"labkit/grading/{m}.py" for m in ("trusted", "secret", "harvest", "answers", "pages", "sanitize")),
+              "labkit/practice/solutions.py"}
     assert agreed <= set(publish.INSTRUCTOR_ONLY)
 
 

@@ -3,8 +3,8 @@
 Each check runs the student's function on cases chosen to reach every branch (the three
 cases of the logarithm, half turns where ``1 + r33 = 0``, pitched and prismatic screws),
 compares with :mod:`labkit.lie` and prints one line: correct, not yet written, or the first
-case that fails with its likely cause. :func:`log_so3_textbook` is the textbook's own
-three-case logarithm, for notebooks that show where its formulas lose precision.
+case that fails with its likely cause. The worked solution of the logarithm exercise is not
+here: it is the instructor's (:mod:`labkit.practice.solutions`).
 """
 
 from __future__ import annotations
@@ -14,27 +14,10 @@ import numpy as np
 from labkit.lie import exp_se3, exp_so3, log_so3, rot_x, rot_z
 from labkit.practice.feedback import function_name, is_blank, is_function, not_right_yet, returned_array, vec
 
-__all__ = ["log_so3_textbook", "check_log_so3", "check_rodrigues", "check_exp_se3"]
+__all__ = ["check_log_so3", "check_rodrigues", "check_exp_se3"]
 
 
 # --------------------------------------------------------------------------- the SO(3) log
-
-def log_so3_textbook(R) -> np.ndarray:
-    """Exponential coordinates ``omega_hat * theta`` (3,) of a rotation ``R`` (3, 3), by the
-    textbook's three cases. In case 2 (theta = pi) the axis comes from the column ``k`` of
-    ``R + I`` with the largest ``1 + r_kk`` (at a half turn ``1 + r_kk = 2 omega_k^2``, so that
-    column is never zero and is the best conditioned)."""
-    R = np.asarray(R, dtype=float)
-    c = (np.trace(R) - 1) / 2
-    if c >= 1:                                    # case 1: R = I, theta = 0
-        return np.zeros(3)
-    if c <= -1:                                   # case 2: theta = pi
-        k = int(np.argmax(np.diag(R)))            # the largest 1 + r_kk
-        return np.pi * (R[:, k] + np.eye(3)[:, k]) / np.sqrt(2 * (1 + R[k, k]))
-    theta = np.arccos(c)                          # case 3
-    W = (R - R.T) / (2 * np.sin(theta))
-    return np.array([W[2, 1], W[0, 2], W[1, 0]]) * theta
-
 
 def _log_cases():
     tilted = np.array([1.0, 2.0, 2.0]) / 3
