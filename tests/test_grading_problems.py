@@ -159,6 +159,77 @@ def test_other_screw_problems():
     assert "not written yet" in screws_feedback(not_written)
 
 
+# --------------------------------------------------------------------------- screws without the answer key
+
+def _digest_screws(fn) -> str:
+    """What a student's labkit says of ``fn`` (the committed expected data of six_r, L = 1)."""
+    from labkit.grading import expected
+
+    with pytest.raises(CheckFailed) as info:
+        grading.check_screws(fn, reference=expected.load("six_r"))
+    return str(info.value)
+
+
+S1, M1 = screws(1.0), home(1.0)
+B1 = six_r(1.0).B_list
+
+
+def test_without_the_key_a_right_table_passes(capsys):
+    from labkit.grading import expected
+
+    grading.check_screws(lambda: (M1, S1), reference=expected.load("six_r"))
+    assert capsys.readouterr().out.endswith("M and all 6 screws are right.\n")
+
+
+def test_without_the_key_properties_name_the_joint():
+    S = S1.copy()
+    S[3:, 2] += S[:3, 2]                              # v gains a part along omega
+    msg = _digest_screws(lambda: (M1, S))
+    assert "joint 3: v is not at right angles to omega" in msg and "joint 1" not in msg
+    S = S1.copy()
+    S[:3, 4] = 0
+    assert "joint 5: omega is 0, but joint 5 is revolute" in _digest_screws(lambda: (M1, S))
+    R = M1.copy()
+    R[:3, :3] = np.diag([1.0, 1.0, -1.0])
+    assert "determinant -1" in _digest_screws(lambda: (R, S1))
+    R[:3, :3] = [[1, 0.1, 0], [0, 1, 0], [0, 0, 1]]
+    assert "not a rotation matrix" in _digest_screws(lambda: (R, S1))
+
+
+def test_without_the_key_the_poses_tell_m_from_the_screws():
+    msg = _digest_screws(lambda: (home(2.0), S1))
+    assert "M is wrong: at configuration a (theta = 0) the pose is M itself" in msg
+    S = S1.copy()
+    S[3:, 1] = [0, 0, 1.0]                           # joint 2: a wrong point on its axis, still v _|_ omega
+    msg = _digest_screws(lambda: (M1, S))
+    assert "your screws give the wrong pose at configuration b (right at a and c, so M is right)" in msg
+    assert "no single fix of one joint" in msg
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda S: with_v_sign(S, 3), "joint 4: v has the wrong sign"),
+    (lambda S: with_axis_flipped(S, 2), "joint 3: the axis points the wrong way"),
+    (lambda S: S[[3, 4, 5, 0, 1, 2]], "omega and v are swapped in every screw"),
+    (lambda S: S.T.copy(), "the screws are in the rows of S_list"),
+    (lambda S: np.r_[S[:3], -S[3:]], "every v has the wrong sign"),
+    (lambda S: B1.copy(), "these are the body screws"),
+])
+def test_without_the_key_one_fix_names_the_mistake(make, words):
+    msg = _digest_screws(lambda: (M1, make(S1.copy())))
+    assert words in msg, msg
+    assert "0.5236" not in msg                        # no angle, no entry: only labels
+
+
+def with_v_sign(S, k):
+    S[3:, k] *= -1
+    return S
+
+
+def with_axis_flipped(S, k):
+    S[:, k] *= -1
+    return S
+
+
 def test_screws_problem_arguments():
     with pytest.raises(TypeError, match="Chain"):
         ScrewsProblem(lambda: None)

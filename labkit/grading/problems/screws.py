@@ -311,12 +311,16 @@ class ScrewsProblem(Problem):
 
 
 def _poe(M, S, theta) -> np.ndarray:
-    """The space-form product of exponentials of ``S`` at ``theta``, times ``M``."""
+    """The space-form product of exponentials of ``S`` at ``theta``, times ``M`` (NaN where a
+    screw has no exponential, which no expected pose matches)."""
     T = np.eye(4)
-    with np.errstate(all="ignore"):
-        for i in range(S.shape[1]):
-            T = T @ lie.exp_se3(S[:, i], float(theta[i]))
-        return T @ M
+    try:
+        with np.errstate(all="ignore"):
+            for i in range(S.shape[1]):
+                T = T @ lie.exp_se3(S[:, i], float(theta[i]))
+            return T @ M
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return np.full((4, 4), np.nan)
 
 
 def _rigid_problems(M, tol) -> list[str]:
