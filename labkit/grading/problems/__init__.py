@@ -9,7 +9,8 @@ failure message) it builds on; docs/authoring.md walks through an example.
 * :class:`PoseProblem` — ``fn(theta) -> (4, 4)`` against a reference pose function.
 * :class:`JacobianProblem` — ``fn(theta) -> (6, n)`` against a reference Jacobian.
 * :class:`ScrewsProblem` — ``fn() -> (M, S_list)`` against a chain's home pose and screws,
-  judged joint by joint.
+  judged joint by joint (entry by entry with the chain; with expected data by properties
+  and by the poses the table gives).
 
 References: a :class:`~labkit.chain.Chain` (its ``fk``/``jacobian``; typical POE and
 Jacobian mistakes are recognised), an :class:`~labkit.grading.expected.ExpectedReference`
