@@ -283,6 +283,29 @@ def test_the_expected_data_holds_no_digest_of_a_part(student_tree):
         assert kdf.memory >= 16 << 20       # memory-hard: at least 16 MiB per guess
 
 
+def test_no_stored_mistake_is_an_easier_search_than_the_result():
+    """A mistake that leaves a joint out where other joints are at 0 already involves only a few
+    screws: its digest is not stored (a small search, and a first step to the rest)."""
+    from labkit.grading.problems import JacobianProblem, PoseProblem
+
+    data = json.loads((expected.DATA_DIR / "lab2_problems.json").read_text(encoding="utf-8"))["references"]["six_r"]
+    salt = bytes.fromhex(data["pose"]["salt"])
+    configs = grading.named_configs(CONFIGS_DEG)
+    for kind, make in (("pose", PoseProblem), ("jacobian", JacobianProblem)):
+        problem = make(six_r())
+        for case in problem.cases(configs):
+            stored = data[kind]["cases"][expected.case_key(salt, f"six_r|{kind}", case.args[0])]
+            keys = {k for g in stored["groups"] for k in g["digests"]}
+            results = expected._results(problem, case)
+            involved = expected._screws_involved(problem, case, results)
+            for k in keys - {"value"}:
+                assert involved[k] >= min(involved["value"], expected.MIN_SCREWS), (kind, case.label, k)
+            if kind == "pose" and case.label == "c":
+                assert involved["value"] == 4 and "joint1_missing" not in keys
+            if kind == "pose" and case.label == "b":
+                assert "joint1_missing" in keys     # five screws: still named there
+
+
 def test_visible_checks_work_in_the_student_tree(student_tree):
     answers = _answers()
     out = _run(student_tree, STUDENT.format(configs=CONFIGS_DEG), answers)

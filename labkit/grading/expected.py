@@ -64,6 +64,7 @@ from labkit.grading.digests import KDF, DigestAnswer, DigestGroup, DigestScrews,
 from labkit.grading.kinds import ProblemKind
 from labkit.grading.plans import planning
 from labkit.grading.problems import JacobianProblem, PoseProblem, ScrewsProblem
+from labkit.chain import Chain
 from labkit.grading.rules import python_source
 
 __all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "DigestGroup",
@@ -73,6 +74,10 @@ __all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedRe
 DATA_DIR = Path(__file__).resolve().with_name("expected_data")
 #: Bin width of the quantisation, in units of the problem's tolerance.
 BIN_FACTOR = 4
+#: A known mistake's digest is stored where its result involves at least this many of the
+#: chain's screws (or as many as the expected result): guessing that many screws together is
+#: (6 axes x 49 v)^5 ~ 2e12 guesses for a 6R arm.
+MIN_SCREWS = 5
 #: A screw table's poses are compared with this many times its tolerance: an entry of M or
 #: S_list off by ``tol`` moves the pose by up to some ``n * (1 + |p|) * tol``.
 PROBE_TOL_FACTOR = 50
@@ -221,26 +226,63 @@ def plan_release(nb) -> list:
     return out
 
 
+def _results(problem, case) -> dict[str, np.ndarray]:
+    """The expected result (``"value"``) and each known mistake's result at ``case``; a mistake
+    that cannot be formed there, or gives the right answer (it cannot explain a wrong one), is left out."""
+    x = problem.answer(case).value
+    out = {"value": x}
+    for m in problem.mistakes:
+        try:
+            with np.errstate(all="ignore"):
+                alt = np.asarray(m.value(*case.args), dtype=float)
+        except Exception:
+            continue
+        if alt.shape != x.shape or not np.all(np.isfinite(alt)) or np.max(np.abs(alt - x)) <= 3 * problem.tol:
+            continue
+        out[m.key] = alt
+    return out
+
+
+def _screws_involved(problem, case, results: dict) -> dict[str, int]:
+    """For each of ``results``: how many of the chain's screws it depends on (moving the axis of
+    joint i a little changes it). A search for a result must guess that many screws at once."""
+    chain = getattr(getattr(problem, "reference", None), "__self__", None)
+    if not isinstance(chain, Chain):
+        return {k: 0 for k in results}
+    count = dict.fromkeys(results, 0)
+    rng = np.random.default_rng(7)
+    for i in range(chain.n):
+        S = np.array(chain.S_list, dtype=float)
+        w = S[:3, i]
+        S[3:, i] += 1e-3 * (np.cross(w, rng.normal(size=3)) if np.any(w) else rng.normal(size=3))
+        moved = type(problem)(Chain(S, chain.M, chain.joint_names, name=chain.name), problem.tol)
+        other = _results(moved, case)
+        for k, x in results.items():
+            y = other.get(k)
+            if y is None or y.shape != x.shape or np.max(np.abs(y - x)) > 1e-9:
+                count[k] += 1
+    return count
+
+
 def _case_block(salt: bytes, name: str, kind: ProblemKind, problem, cases, kdf: Kdf = KDF) -> dict:
-    """The digests of one named pose/Jacobian check at its visible cases."""
+    """The digests of one named pose/Jacobian check at its visible cases.
+
+    A known mistake is stored only where its result involves no fewer of the chain's screws
+    than the expected result does, or at least :data:`MIN_SCREWS` (a mistake that leaves a
+    joint out at a configuration where others are at 0 already would be a result of a few
+    screws only: a small search, and a first step to the rest)."""
     q = BIN_FACTOR * problem.tol
     ctx = f"{name}|{kind}"
     out, values = {}, []
     for case in cases:
-        x = problem.answer(case).value
+        results = _results(problem, case)
+        x = results["value"]
         values.append(x)
         key = case_key(salt, ctx, case.args[0])
-        results, advice = {"value": x}, {}
-        for m in problem.mistakes:
-            try:
-                with np.errstate(all="ignore"):
-                    alt = np.asarray(m.value(*case.args), dtype=float)
-            except Exception:
-                continue
-            # A mistake that gives the right answer here cannot explain a wrong one.
-            if alt.shape != x.shape or not np.all(np.isfinite(alt)) or np.max(np.abs(alt - x)) <= 3 * problem.tol:
-                continue
-            results[m.key], advice[m.key] = alt, m.advice
+        involved = _screws_involved(problem, case, results)
+        results = {k: v for k, v in results.items()
+                   if k == "value" or involved[k] >= min(involved["value"], MIN_SCREWS)}
+        advice = {m.key: m.advice for m in problem.mistakes if m.key in results}
         groups = digest_groups(salt, f"{ctx}|{key}", q, results, kdf)
         out[key] = {"groups": [g.to_json() for g in groups], "advice": advice}
     varies = any(np.max(np.abs(v - values[0])) > problem.tol for v in values[1:])
