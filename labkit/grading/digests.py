@@ -60,9 +60,13 @@ class Kdf:
         return 128 * self.r * self.n * self.p
 
     def digest(self, salt: bytes, password: bytes) -> str:
-        out = hashlib.scrypt(password, salt=salt, n=self.n, r=self.r, p=self.p,
-                             maxmem=self.memory + (16 << 20), dklen=_HEX // 2)
-        return out.hex()
+        scrypt = getattr(hashlib, "scrypt", None)
+        if scrypt is None:   # a Python built without OpenSSL 1.1 or later
+            raise RuntimeError("this Python has no hashlib.scrypt (it needs OpenSSL 1.1 or later), which the "
+                               "visible checks use to compare with the expected results; use another Python "
+                               "(python.org, conda or Colab all have it)")
+        return scrypt(password, salt=salt, n=self.n, r=self.r, p=self.p,
+                      maxmem=self.memory + (16 << 20), dklen=_HEX // 2).hex()
 
     def to_json(self) -> dict:
         return {"n": self.n, "r": self.r, "p": self.p}
