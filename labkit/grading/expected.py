@@ -68,7 +68,7 @@ from labkit.chain import Chain
 from labkit.grading.rules import python_source
 
 __all__ = ["resolve", "load", "answer_key", "build", "plan_release", "ExpectedReference", "DigestGroup",
-           "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR", "PROBE_TOL_FACTOR"]
+           "DigestAnswer", "DigestScrews", "DATA_DIR", "BIN_FACTOR", "PROBE_TOL_FACTOR", "MIN_SCREWS"]
 
 #: Where the expected data of each assignment is stored (``<assignment>.json``).
 DATA_DIR = Path(__file__).resolve().with_name("expected_data")
