@@ -244,8 +244,6 @@ class ScrewsProblem(Problem):
                     return words
         return ""
 
-
-
     def _home(self, M) -> list[str]:
         out = []
         if not np.all(np.isfinite(M)):
