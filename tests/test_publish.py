@@ -54,7 +54,8 @@ def test_export_holds_no_solution_hidden_test_or_course_file(tree):
 
 def test_instructor_only_matches_the_agreed_list():
     agreed = {"labkit/course/", "labkit/grading/nbgrader/", "labkit/grading/sandbox/",
-              *(f"labkit/grading/{m}.py" for m in ("trusted", "secret", "harvest", "answers", "pages", "sanitize")),
+              *(f"labkit/grading/{m}.py" for m in ("trusted", "secret", "answers", "pages", "sanitize",
+                                                    "capability/judge", "capability/link", "capability/kit")),
               "labkit/practice/solutions.py"}
     assert agreed <= set(publish.INSTRUCTOR_ONLY)
 
