@@ -232,3 +232,59 @@ def test_a_test_cell_is_judged_as_nbgrader_would(argv):
         assert "(a hidden test)" in tb and "squares(3) == [0]" not in tb
         slow = run_test_cell("while True:\n    pass\n", "t6", ns, sp, names, 1)
         assert slow[0]["ename"] == "TimeoutError"
+
+
+# --------------------------------------------------------------------------- behaviour-keeping rewrites
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from labkit.grading.trusted import points_of  # noqa: E402
+
+PS1_TESTS = {  # nbgrader's quickstart ps1, its four autograded cells
+    "correct_squares": ("assert squares(1) == [1]\nassert squares(2) == [1, 4]\n"
+                        "assert squares(10) == [1, 4, 9, 16, 25, 36, 49, 64, 81, 100]\n", 1.0),
+    "squares_invalid_input": ("try:\n    squares(0)\nexcept ValueError:\n    pass\nelse:\n"
+                              "    raise AssertionError('did not raise')\n", 1.0),
+    "correct_sum_of_squares": ("assert sum_of_squares(1) == 1\nassert sum_of_squares(10) == 385\n", 0.5),
+    "sum_of_squares_uses_squares": ("orig_squares = squares\ndel squares\ntry:\n    sum_of_squares(1)\n"
+                                    "except NameError:\n    pass\nelse:\n"
+                                    "    raise AssertionError('sum_of_squares does not use squares')\n"
+                                    "finally:\n    squares = orig_squares\n", 0.5),
+}
+CORRECT = ["def square_of(i):\n    return i ** 2\n",
+           "def squares(n):\n    if n < 1:\n        raise ValueError(n)\n    return [square_of(i) for i in range(1, n + 1)]\n",
+           "def sum_of_squares(n):\n    return sum(squares(n))\n"]
+STUBS = ["def square_of(i):\n    return 0\n", "def squares(n):\n    return []\n",
+         "def sum_of_squares(n):\n    return sum(squares(n))\n"]
+EXTRA = ["print(squares(3))\n", "import math\nx = math.pi\n", "%matplotlib inline\n", "1 / 0\n",
+         "for k in range(3):\n    print(k)\n", "class Plot:\n    def show(self):\n        return None\n"]
+
+
+def _score(argv, cells) -> float:
+    names = closure.test_names([t for t, _ in PS1_TESTS.values()])
+    code = closure.extract(list(enumerate(cells)), names)
+    with StudentProcess(argv, code.to_json(), call_timeout=10) as sp:
+        ns: dict = {"__name__": "__main__"}
+        return sum(points_of(run_test_cell(src, gid, ns, sp, set(code.names), 10), pts)
+                   for gid, (src, pts) in PS1_TESTS.items())
+
+
+def _rewrite(cells, helper_name, in_class, merge, extra, where):
+    cells = [c.replace("square_of", helper_name) for c in cells]
+    if in_class:  # the helper as a static method of a class, bound to its old name
+        cells[0] = (f"class _Impl:\n    @staticmethod\n" + "\n".join("    " + ln for ln in cells[0].splitlines())
+                    + f"\n{helper_name} = _Impl.{helper_name}\n")
+    if merge:
+        cells = ["\n".join(cells)]
+    for k, src in enumerate(extra):
+        cells.insert(min(where + k, len(cells)), src)
+    return cells
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(helper=st.sampled_from(["square_of", "sq", "_helper", "h2"]), in_class=st.booleans(), merge=st.booleans(),
+       extra=st.lists(st.sampled_from(EXTRA), max_size=3), where=st.integers(0, 3))
+def test_rewrites_that_keep_behaviour_keep_the_score(argv, helper, in_class, merge, extra, where):
+    assert _score(argv, _rewrite(CORRECT, helper, in_class, merge, extra, where)) == 3.0
+    assert _score(argv, _rewrite(STUBS, helper, in_class, merge, extra, where)) == _score(argv, STUBS) == 0.5

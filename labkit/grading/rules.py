@@ -117,7 +117,7 @@ def _parse(src: str) -> ast.Module | SyntaxProblem:
         return ast.parse(python_source(src))
     except SyntaxError as exc:
         return SyntaxProblem(-1, exc.lineno, exc.msg)
-    except (ValueError, RecursionError) as exc:  # NUL bytes, absurd nesting
+    except (ValueError, RecursionError, MemoryError) as exc:  # NUL bytes, absurd nesting
         return SyntaxProblem(-1, None, str(exc)[:200])
 
 

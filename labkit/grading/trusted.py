@@ -60,7 +60,7 @@ def normalised(source: str) -> str:
     """A cell's code without comments and layout (its AST), or the text if it does not parse."""
     try:
         return ast.dump(ast.parse(_closure.as_python(source)))
-    except (SyntaxError, ValueError, RecursionError):
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return source
 
 
@@ -107,7 +107,7 @@ def _bound(source: str) -> set[str]:
     """Top-level names a cell binds (assignments, imports, definitions)."""
     try:
         tree = ast.parse(_closure.as_python(source))
-    except (SyntaxError, ValueError, RecursionError):
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return set()
     names: set[str] = set()
     for stmt in tree.body:
@@ -165,7 +165,7 @@ def _defined(source: str) -> list[str]:
     """Functions a cell defines at its top level."""
     try:
         tree = ast.parse(_closure.as_python(source))
-    except (SyntaxError, ValueError, RecursionError):
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return []
     return [s.name for s in tree.body if isinstance(s, (ast.FunctionDef, ast.AsyncFunctionDef))]
 
@@ -247,11 +247,19 @@ def student_code(nb, source: Source) -> StudentCode:
     text = closure.text()
     uses = {}
     for name in closure.roots:
-        found = [f for f in violations([text], name, READY_MADE, set(closure.roots), source.test_bound)
-                 if not f.startswith("elsewhere")]
+        found = [f for f in _integrity(text, name, closure.roots, source) if not f.startswith("elsewhere")]
         if found:
             uses[name] = found
     return StudentCode(closure, mine, notes, errors, uses)
+
+
+def _integrity(text: str, name: str, roots, source: Source) -> list[str]:
+    """What the graded code reaches that graded code does not have, read from it (notes only:
+    code too deep to read is said to be so, never an error of the grading)."""
+    try:
+        return violations([text], name, READY_MADE, set(roots), source.test_bound)
+    except (RecursionError, MemoryError, ValueError):
+        return ["the graded code is too deeply nested to be read for the integrity notes"]
 
 
 def _missing(function: str, broken, cells, source: Source) -> str:
@@ -357,7 +365,7 @@ def apply_outcome(nb, source: Source, code: StudentCode, outcome: dict) -> dict:
     text = code.closure.text()
     report["graded_code"] = text
     report["dropped"] = code.closure.dropped
-    report["integrity"] = sorted(set(violations([text], "", READY_MADE, set(code.closure.roots), source.test_bound))
+    report["integrity"] = sorted(set(_integrity(text, "", code.closure.roots, source))
                                  | {f for found in code.uses.values() for f in found})
     report["load"] = outcome.get("load", {})
     if code.syntax_errors:

@@ -156,7 +156,7 @@ def test_names(sources: list[str]) -> set[str]:
     for src in sources:
         try:
             tree = ast.parse(as_python(src))
-        except (SyntaxError, ValueError, RecursionError):
+        except (SyntaxError, ValueError, RecursionError, MemoryError):
             continue
         for n in ast.walk(tree):
             if isinstance(n, ast.Name):
@@ -176,7 +176,7 @@ def extract(cells: list[tuple[int, str]], roots: set[str]) -> Closure:
         src = as_python(raw)
         try:
             tree = ast.parse(src)
-        except (SyntaxError, ValueError, RecursionError) as exc:
+        except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
             out.dropped.append({"cell": cell, "line": getattr(exc, "lineno", None),
                                 "what": f"not Python ({type(exc).__name__}): none of this cell runs"})
             continue
@@ -188,7 +188,8 @@ def extract(cells: list[tuple[int, str]], roots: set[str]) -> Closure:
                 continue
             try:
                 binds, now, later = _scopes(ast.unparse(node))
-            except (SyntaxError, ValueError):
+            except (SyntaxError, ValueError, RecursionError, MemoryError):
+                # a statement too deep for the compiler's analysis binds nothing the grade can use
                 binds, now, later = set(), set(), set()
             stmts.append(_Stmt(len(chunks), k, node, binds, now, later, _mutated(node)))
         chunks.append(chunk)

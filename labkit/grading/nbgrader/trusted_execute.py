@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -114,9 +115,11 @@ class TrustedExecute(LimitedExecute):
             outcome = self._judge(source, code, secret, scratch, env, bwrap, folder, root, deadline, who)
             self._run_kernel(nb, resources, km, who, scratch, env, bwrap, root, deadline)
             report = apply_outcome(nb, source, code, outcome)
+            nb.cells.append(graded_code_cell(code))
             report.update(student=info.get("student"), assignment=info.get("assignment"),
                           notebook=info.get("notebook"), sandbox="bubblewrap" if bwrap else "none",
                           output_cut=self._output_cut, status=outcome.get("status", "graded"),
+                          cause=outcome.get("cause", ""),
                           stopped_kernel=sorted(i + 1 for i in self._skip),
                           hidden_draw=_fingerprint(outcome.get("hidden_draw", []), secret),
                           seconds={"judge": outcome.get("seconds"), "kernel": self.limits_report().get("seconds")})
@@ -174,8 +177,8 @@ class TrustedExecute(LimitedExecute):
         try:
             outcome = _run_judge(job, deadline - time.monotonic())
         except subprocess.TimeoutExpired:
-            outcome = {"status": "not graded: time limit", "cells": {}, "course_errors": [
-                f"the grading of this notebook did not finish within its time limit of {self.submission_timeout} s"]}
+            why = f"time limit: grading this notebook took longer than {self.submission_timeout} s"
+            outcome = {"status": "not graded", "cause": why, "cells": {}, "course_errors": [why]}
             self.log.warning("%s: not graded: time limit (%d s)", who, self.submission_timeout)
         except RuntimeError as exc:
             raise GradingError(f"cannot grade {who}: the judge failed: {exc}") from None
@@ -257,6 +260,25 @@ class TrustedExecute(LimitedExecute):
         if path:
             target = Path(path) / f"{info.get('notebook', 'notebook')}{REPORT_SUFFIX}"
             target.write_text(json.dumps(report, indent=1), encoding="utf-8")
+
+
+def graded_code_cell(code) -> nbformat.NotebookNode:
+    """A markdown cell for the end of the autograded notebook: the exact code the grade was
+    computed from (so the feedback and the formgrader show what the judge ran), and what of
+    the notebook was left out as not Python."""
+    text = code.closure.text().rstrip() or "# (none: the tests use no name that the notebook defines)"
+    run = max((len(m) for m in re.findall(r"`+", text)), default=0)
+    fence = "`" * max(3, run + 1)
+    lines = ["### The code your grade was computed from", "",
+             "The tests ran against these statements of your notebook, as it stands at its end: the "
+             "definitions the tests use and everything they need. The rest of the notebook (plots, "
+             "prints, other code) was run for you to see, but not for the grade.", "",
+             f"{fence}python", text, fence]
+    if code.closure.dropped:
+        lines += ["", "Left out, as not Python:"]
+        lines += [f"- cell {d['cell'] + 1}, line {d.get('line') or '?'}: `{str(d['what'])[:120].replace('`', '')}`"
+                  for d in code.closure.dropped[:20]]
+    return nbformat.v4.new_markdown_cell("\n".join(lines), metadata={"labkit": {"graded_code": True}})
 
 
 def _run_judge(job: dict, timeout: float) -> dict:
