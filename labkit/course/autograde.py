@@ -38,6 +38,7 @@ from labkit.course.progress import Progress
 from labkit.course.resume import InputKeys, ResumeState, reusable
 from labkit.course.text import clean, number
 from labkit.grading import sandbox
+from labkit.grading.secret import course_secret
 
 __all__ = ["GradingReport", "AutogradeRun", "autograde", "diagnose", "preflight", "LOG_FILE", "RETRIES"]
 
