@@ -431,6 +431,13 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 2
     command, args = argv[0], list(argv[1:])
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__)
+        return 0
+    unknown = [a for a in args if a.startswith("-") and a not in ("--solutions", "--out")]
+    if unknown:
+        print(f"unknown option {unknown[0]} (see --help)", file=sys.stderr)
+        return 2
     solutions = "--solutions" in args
     args = [a for a in args if a != "--solutions"]
     out_dir = None

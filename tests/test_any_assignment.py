@@ -175,3 +175,25 @@ def test_the_report_shows_the_graded_code(courses):
     assert "def squares" in report["graded_code"] and "_Quiet" not in report["graded_code"]
     events = json.loads((ours / "autograded" / "cell_events" / "ps1" / "problem1.grading.json").read_text())
     assert "def squares" in events["graded_code"] and "events.register" not in events["graded_code"]
+
+
+def test_one_collect_takes_every_notebook_and_status_says_what_waits_for_the_formgrader(courses, tmp_path):
+    _, ours, _ = courses
+    course = tmp_path / "course"
+    shutil.copytree(ours, course, ignore=shutil.ignore_patterns("submitted", "autograded", "feedback"))
+    download = tmp_path / "moodle"
+    for k, student in enumerate(("right", "partial")):  # Moodle's participant folders
+        folder = download / f"{student.title()} Student_{100 + k}_assignsubmission_file"
+        folder.mkdir(parents=True)
+        for path in sorted((ours / "submitted" / student / "ps1").glob("*.ipynb")):
+            shutil.copy(path, folder / path.name)
+    done = subprocess.run([sys.executable, "-m", "labkit.course", "collect", str(download), "--course", str(course),
+                           "--assignment", "ps1"], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert "skipped 0" in done.stdout, done.stdout + done.stderr
+    got = sorted(p.relative_to(course / "submitted").as_posix() for p in (course / "submitted").rglob("*.ipynb"))
+    assert len(got) == 4 and {p.rsplit("/", 1)[1] for p in got} == {"problem1.ipynb", "problem2.ipynb"}
+    done = subprocess.run([sys.executable, "-m", "labkit.course", "status", "--course", str(ours),
+                           "--assignment", "ps1"], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert "to grade by hand" in done.stdout and "/13" in done.stdout, done.stdout  # task cells count too

@@ -32,7 +32,7 @@ from labkit.course.exchange import collect_exchange
 from labkit.course.exports import canvas_csv, grades_csv, moodle_csv
 from labkit.course.grades import Status, status, write_penalties
 from labkit.course.late import LatePenalty
-from labkit.course.lms import collect
+from labkit.course.lms import Collection, collect
 from labkit.course.progress import Progress
 from labkit.course.roster import ROSTER_FILE, import_roster
 from labkit.course.text import clean, number, short_time
@@ -104,10 +104,13 @@ def print_status(course: Course, st: Status) -> None:
     print(f"{st.assignment}: {head}, {graded} graded{due}  (course {course.root})")
     if not st.rows:
         return
-    print(f"  {'student':<16}{'name':<22}{'state':<20}" + "".join(f"{p:>6}" for p in problems)
+    width = max([6, *(len(p) + 2 for p in problems)])
+    print(f"  {'student':<16}{'name':<22}{'state':<20}" + "".join(f"{p:>{width}}" for p in problems)
           + f"{'score':>8}{'late':>7}{'final':>10}")
     for r in st.rows:
         state = r.lateness.describe() if r.state == "late" else r.state
+        if r.score is not None and r.score.to_grade:
+            state = f"{r.score.to_grade} to grade by hand"
         line = f"  {clean(r.student, 15):<16}{clean(r.person.name, 21):<22}{state:<20}"
         if r.not_graded is not None:
             print(f"{line}{r.not_graded.cause}")
@@ -116,11 +119,15 @@ def print_status(course: Course, st: Status) -> None:
         if s is None:
             print(line + ("(not autograded yet)" if r.state != "missing" else ""))
             continue
-        cells = "".join(f"{number(s.problems.get(p, (0, 0))[0]):>6}" for p in problems)
+        cells = "".join(f"{number(s.problems.get(p, (0, 0))[0]):>{width}}" for p in problems)
         penalty = f"-{number(s.penalty)}" if s.penalty else ""
         print(f"{line}{cells}{number(s.score):>8}{penalty:>7}{number(s.final):>6}/{number(s.max_score)}")
     if any(r.state == "late" for r in st.rows):
         print(f"  late policy: {LatePenalty(config=course.config).describe()}")
+    waiting = sum(1 for r in st.rows if r.score is not None and r.score.to_grade)
+    if waiting:
+        print(f"  {waiting} submission(s) have answers to grade by hand in the formgrader "
+              "(`python3 lab.py formgrader`): their scores are not final yet")
     if st.strangers:
         print(f"  not on the roster ({len(st.strangers)}): {', '.join(st.strangers)}")
 
@@ -147,14 +154,25 @@ def cmd_roster(course: Course, args) -> int:
 
 def cmd_collect(course: Course, args) -> int:
     assignment = course.assignment(args.assignment)
-    notebook = course.notebook(assignment, args.notebook)
+    # Every notebook of the assignment unless one is named: a file is the notebook whose grade
+    # cells it carries, so one download of a two-notebook assignment is collected in one go.
+    notebooks = [course.notebook(assignment, args.notebook)] if args.notebook else course.notebooks(assignment)
     if (args.download is None) == (args.exchange is None):
         raise ValueError("collect needs an LMS download or --exchange (one of them)")
-    if args.exchange is not None:
-        result = collect_exchange(course, assignment, notebook, args.exchange or None, replace=args.replace,
-                                  progress=True)
-    else:
-        result = collect(course, args.download, assignment, notebook, replace=args.replace, progress=True)
+    result = Collection()
+    for notebook in notebooks:
+        if args.exchange is not None:
+            got = collect_exchange(course, assignment, notebook, args.exchange or None, replace=args.replace,
+                                   progress=True)
+        else:
+            got = collect(course, args.download, assignment, notebook, replace=args.replace, progress=True)
+        result.placed += got.placed
+        result.skipped += got.skipped
+    if len(notebooks) > 1:  # a file skipped as "another notebook" by one pass and placed by another was placed
+        placed = {p.source for p in result.placed}
+        seen: set[tuple[str, str]] = set()
+        result.skipped = [k for k in result.skipped if k.source not in placed
+                          and (k.source, k.reason) not in seen and not seen.add((k.source, k.reason))]
     for p in result.placed:
         print(f"  {clean(p.student, 20):<20} {p.action:<9}<- {p.source}  [{p.reason}]")
     for s in result.skipped:

@@ -27,6 +27,7 @@ from traitlets import Bool, Dict, Float, Int, Unicode
 from traitlets.config import Configurable
 from traitlets.config.loader import PyFileConfigLoader
 
+from labkit import lab_info
 from labkit.course.text import clean, format_timestamp, parse_timestamp, parse_utc
 
 __all__ = ["Course", "LabCourse", "CourseBusy", "default_root", "SETTINGS_ONLY_ENV", "CONFIG_FILE", "LOCK_FILE"]
@@ -203,10 +204,18 @@ class Course:
                                  f"(there: {', '.join(known) or 'none'})")
             return name
         graded = [a for a in known if any(self.graded_ids(a, nb) for nb in self.notebooks(a))]
-        if len(graded) != 1:
-            raise ValueError(f"{len(graded)} graded assignments in {self.folder('source')} "
-                             f"({', '.join(graded) or 'none'}): pass --assignment NAME")
-        return graded[0]
+        if len(graded) == 1:
+            return graded[0]
+        lab = self.root.parent / "lab.toml"  # the lab's own graded assignment, where it says one
+        if len(graded) > 1 and lab.is_file():
+            try:
+                main = lab_info.load(lab).graded
+            except (OSError, ValueError):
+                main = None
+            if main in graded:
+                return main
+        raise ValueError(f"{len(graded)} graded assignments in {self.folder('source')} "
+                         f"({', '.join(graded) or 'none'}): pass --assignment NAME")
 
     def notebooks(self, assignment: str) -> list[str]:
         """Names (no ``.ipynb``) of the assignment's notebooks in ``source/``."""

@@ -95,6 +95,10 @@ def _notes(st: Status, lms: bool = False) -> list[str]:
     if st.strangers:
         left = " (left out: the LMS knows only its own students)" if lms else ""
         notes.append(f"not on the roster: {', '.join(st.strangers)}{left}")
+    waiting = [r.student for r in st.rows if r.score is not None and r.score.to_grade]
+    if waiting:
+        notes.append(f"{len(waiting)} with answers still to grade by hand (their scores are not final): "
+                     f"{', '.join(waiting[:10])}{' ...' if len(waiting) > 10 else ''}")
     return notes
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import re
 from dataclasses import dataclass, field
 
 from labkit.course.course import Course
@@ -35,16 +36,23 @@ OUTCOMES_FILE = "grading-status.json"
 REPORT_SUFFIX = ".grading.json"
 
 
-def problem_of(grade_id: str) -> str:
-    """``"p1_visible"`` -> ``"p1"``: test cells are named ``<problem>_<what>``."""
-    return grade_id.split("_", 1)[0]
+_PROBLEM_ID = re.compile(r"^(p\d+)_")
+
+
+def problem_of(grade_id: str, notebook: str = "") -> str:
+    """The column a grade cell counts in: ``"p1_visible"`` -> ``"p1"`` (the course's test
+    cells are named ``<problem>_<what>``); any other grade id (an ordinary nbgrader
+    assignment's ``correct_squares``) counts in its notebook's column."""
+    m = _PROBLEM_ID.match(grade_id)
+    return m.group(1) if m else (notebook or grade_id)
 
 
 @dataclass(frozen=True)
 class Score:
     """A graded student's result: points per problem ``{problem: (points, max)}``, the
     total ``score`` out of ``max_score`` before the late penalty, the ``penalty`` (points)
-    and ``final``, the score after it (never below 0)."""
+    and ``final``, the score after it (never below 0); ``to_grade``: the cells (manually
+    graded answers and tasks) still waiting for the instructor's points."""
 
     student: str
     problems: dict[str, tuple[float, float]]
@@ -53,6 +61,7 @@ class Score:
     penalty: float
     lateness: Lateness
     timestamp: _dt.datetime | None
+    to_grade: int = 0
 
     @property
     def final(self) -> float:
@@ -124,7 +133,7 @@ def _interval(text) -> _dt.timedelta:
 
 _QUERY = """
 SELECT st.id AS student, sa.timestamp AS timestamp, sa.extension AS extension, a.duedate AS duedate,
-       nb.name AS notebook, bc.name AS cell, gc.max_score AS max_score,
+       nb.name AS notebook, bc.name AS cell, COALESCE(gc.max_score, tc.max_score) AS max_score,
        g.auto_score AS auto_score, g.manual_score AS manual_score, g.extra_credit AS extra_credit
 FROM submitted_assignment sa
 JOIN assignment a ON sa.assignment_id = a.id
@@ -133,8 +142,9 @@ JOIN submitted_notebook sn ON sn.assignment_id = sa.id
 JOIN notebook nb ON sn.notebook_id = nb.id
 JOIN grade g ON g.notebook_id = sn.id
 JOIN base_cell bc ON g.cell_id = bc.id
-JOIN grade_cells gc ON gc.id = bc.id
-WHERE a.name = ?
+LEFT JOIN grade_cells gc ON gc.id = bc.id
+LEFT JOIN task_cells tc ON tc.id = bc.id
+WHERE a.name = ? AND (gc.id IS NOT NULL OR tc.id IS NOT NULL)
 """
 
 
@@ -161,7 +171,8 @@ def scores(course: Course, assignment: str, policy: LatePenalty | None = None,
             s = subs.setdefault(row["student"], {"timestamp": _dt_of(row["timestamp"]), "notebooks": {},
                                                  "due": _dt_of(row["duedate"]), "ext": _interval(row["extension"])})
             nb = s["notebooks"].setdefault(row["notebook"], {})
-            nb[row["cell"]] = (_grade_score(row), float(row["max_score"] or 0.0))
+            waiting = row["auto_score"] is None and row["manual_score"] is None
+            nb[row["cell"]] = (_grade_score(row), float(row["max_score"] or 0.0), waiting)
     out = {}
     for student, s in sorted(subs.items()):
         if student in failed:
@@ -170,17 +181,19 @@ def scores(course: Course, assignment: str, policy: LatePenalty | None = None,
         late = lateness(course, assignment, student, s["timestamp"], due, ledger)
         problems: dict[str, list[float]] = {}
         penalty = 0.0
-        for cells in s["notebooks"].values():
+        to_grade = 0
+        for notebook, cells in s["notebooks"].items():
             nb_score = sum(v[0] for v in cells.values())
             penalty += policy.penalty(nb_score, late)
-            for cell, (pts, mx) in cells.items():
-                p = problems.setdefault(problem_of(cell), [0.0, 0.0])
+            for cell, (pts, mx, waiting) in cells.items():
+                p = problems.setdefault(problem_of(cell, notebook), [0.0, 0.0])
                 p[0] += pts
                 p[1] += mx
+                to_grade += bool(waiting and mx > 0)
         total = sum(v[0] for v in problems.values())
         maximum = sum(v[1] for v in problems.values())
         out[student] = Score(student, {k: (v[0], v[1]) for k, v in sorted(problems.items())}, total, maximum,
-                             penalty, late, s["timestamp"])
+                             penalty, late, s["timestamp"], to_grade)
     return out
 
 
