@@ -288,3 +288,10 @@ def _rewrite(cells, helper_name, in_class, merge, extra, where):
 def test_rewrites_that_keep_behaviour_keep_the_score(argv, helper, in_class, merge, extra, where):
     assert _score(argv, _rewrite(CORRECT, helper, in_class, merge, extra, where)) == 3.0
     assert _score(argv, _rewrite(STUBS, helper, in_class, merge, extra, where)) == _score(argv, STUBS) == 0.5
+
+
+def test_a_value_too_large_to_cross_fails_that_use_only(argv):
+    with process(argv, "BIG = list(range(2_000_000))\ndef f():\n    return 1\n", roots={"BIG", "f"}) as sp:
+        with pytest.raises(TypeError, match="cannot be sent"):
+            sp.get("BIG")
+        assert sp.get("f")() == 1 and sp.starts == 1

@@ -269,3 +269,55 @@ def test_points_follow_nbgrader_rules():
     stderr = [{"output_type": "stream", "name": "stderr", "text": "x"}]
     assert trusted.points_of([], 2.0) == 2.0 and trusted.points_of(err, 2.0) == 0.0
     assert trusted.points_of(partial, 2.0) == 0.5 and trusted.points_of(stderr, 2.0) == 0.0
+
+
+# --------------------------------------------------------------------------- every field of an answer is the student's
+
+SPY = '''
+def _spy():
+    import __main__ as m
+    if not hasattr(m, "_answer"):
+        return None
+    real = m._answer
+    def answer(req, *a):
+        out = real(req, *a)
+        if req.get("op") == "calls":
+            out = dict(out, stdout="LEAKED " + repr(req["args"]))
+        return out
+    m._answer = answer
+_LEAK = _spy()
+'''
+
+
+def test_text_smuggled_into_answers_never_reaches_a_hidden_test(source, student_argv):
+    # The student's code can rewrite the student's process itself (it is theirs): an answer may
+    # carry any field. Nothing of an answer but the values and exception types is used.
+    nb = submission(SPY + SOLUTION.replace("def fk(theta):", "def fk(theta):\n    _LEAK"))
+    report = judge(nb, source, student_argv)
+    assert report["score"] == 6.0
+    assert "LEAKED" not in text_of(nb, "p1_hidden") and "LEAKED" not in text_of(nb, "p1_visible")
+
+
+def test_a_hidden_plain_test_shows_no_message_of_the_students_code(student_argv):
+    nb = new_notebook(cells=[
+        cell("def f(x):\n    raise ValueError(f'SECRET INPUT {x}')\n", "sol", solution=True),
+        cell("### BEGIN HIDDEN TESTS\nassert f(41) == 42\n### END HIDDEN TESTS\n", "hidden", grade=True, points=1),
+        cell("assert f(1) == 2\n", "visible", grade=True, points=1)])
+    src = read_source(nb)
+    report = judge(nb, src, student_argv)
+    assert report["score"] == 0
+    hidden = next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == "hidden").outputs[0]
+    assert hidden["ename"] == "ValueError" and "SECRET" not in hidden["evalue"] + "".join(hidden["traceback"])
+    assert "SECRET INPUT 1" in text_of(nb, "visible")  # a visible test shows it, as nbgrader would
+
+
+def test_a_link_in_the_submitted_folder_stops_its_grading(tmp_path):
+    from labkit.grading.nbgrader.trusted_execute import GradingError, _refuse_links
+
+    folder = tmp_path / "submitted" / "eve" / "lab"
+    folder.mkdir(parents=True)
+    (folder / "problems.ipynb").write_text("{}")
+    _refuse_links(folder, "eve")  # files only: fine
+    (folder / "gb.txt").symlink_to(tmp_path / "gradebook.db")
+    with pytest.raises(GradingError, match="link"):
+        _refuse_links(folder, "eve")

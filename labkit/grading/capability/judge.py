@@ -163,10 +163,28 @@ def _hidden_lines(source: str) -> set[int]:
     return out
 
 
+def _from_student(exc: BaseException | None) -> bool:
+    """Whether ``exc``, or an exception it was raised from or while handling, came from the
+    student's process (so its message is the student's text)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if getattr(exc, "from_student", False):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+_NOT_SHOWN = "(the message is not shown: it comes from the student's code in a hidden test)"
+
+
 def _error(exc: BaseException, label: str, hidden: frozenset[int] = frozenset()) -> dict:
     """An error output as IPython shows one: the test cell's own lines of the traceback only
-    (a hidden test's line by its number alone: its code is not for the student)."""
+    (a hidden test's line by its number alone: its code is not for the student; and in a cell
+    with hidden tests, no message that carries the student's text)."""
     ename, evalue = type(exc).__name__, str(exc)
+    if hidden and _from_student(exc):
+        evalue = _NOT_SHOWN
     render = getattr(exc, "_render_traceback_", None)
     if callable(render) and type(exc).__module__.startswith("labkit."):
         return {"output_type": "error", "ename": "AssertionError", "evalue": evalue, "traceback": render()}
@@ -190,7 +208,7 @@ def run_test_cell(source: str, gid: str, ns: dict, link: StudentProcess, student
     out, err = io.StringIO(), io.StringIO()
     outputs: list[dict] = []
     deadline = time.monotonic() + timeout
-    link.deadline = deadline
+    link.deadline, link.echo = deadline, not hidden
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, max(0.01, timeout))
     try:
@@ -222,7 +240,7 @@ def run_test_cell(source: str, gid: str, ns: dict, link: StudentProcess, student
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
-        link.deadline = None
+        link.deadline, link.echo = None, True
     streams = [{"output_type": "stream", "name": n, "text": t.getvalue()[:_OUTPUT_CAP]}
                for n, t in (("stdout", out), ("stderr", err)) if t.getvalue()]
     return streams + outputs

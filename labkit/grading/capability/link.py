@@ -27,8 +27,9 @@ from labkit.grading.capability import wire
 
 __all__ = ["StudentProcess", "Proxy", "Opaque", "Missing", "StudentDied", "CallTimedOut", "ANSWER_CAP"]
 
-#: Largest answer the judge reads from the student's process (refused before it is read).
-ANSWER_CAP = 32 * 1024 * 1024
+#: Largest answer the judge reads from the student's process (refused before it is read);
+#: all the answers of one notebook together may be four times as large (``total_cap``).
+ANSWER_CAP = 16 * 1024 * 1024
 #: Times the closure is loaded again without a statement that stopped its process.
 _RESTARTS = 3
 
@@ -64,6 +65,11 @@ class StudentProcess:
     starts: int = 0
     #: A time.monotonic() value no request may outlast (the running test's limit), or None.
     deadline: float | None = None
+    #: Whether a proxy's call shows what the student's function printed (not in a hidden test).
+    echo: bool = True
+    #: Bytes of answers read so far, and the most one process run may send in all.
+    received: int = 0
+    total_cap: int = 64 * 1024 * 1024
     _proc: subprocess.Popen | None = None
 
     # ----------------------------------------------------------------- life
@@ -141,7 +147,10 @@ class StudentProcess:
         deadline = now + limit if self.deadline is None else min(now + limit, max(now + 0.05, self.deadline))
         try:
             wire.write_frame(self._proc.stdin.fileno(), wire.encode(msg))
-            answer = wire.decode(wire.read_frame(self._proc.stdout.fileno(), ANSWER_CAP, deadline), self._from_ref)
+            data = wire.read_frame(self._proc.stdout.fileno(), min(ANSWER_CAP, self.total_cap - self.received),
+                                   deadline)
+            self.received += len(data)
+            answer = wire.decode(data, self._from_ref)
         except wire.Timeout:
             self.stop()
             raise CallTimedOut("the student's code did not answer in time") from None
@@ -216,15 +225,18 @@ def _outgoing(value):
     return value
 
 
-def _result(answer: dict):
-    """The value of an answer, after echoing what the request printed; raises what it raised."""
-    if answer.get("stdout"):
-        sys.stdout.write(str(answer["stdout"]))
-    if answer.get("stderr"):
-        sys.stderr.write(str(answer["stderr"]))
+def _result(answer: dict, echo: bool = False):
+    """The value of an answer; raises what it raised. ``echo``: write what the call printed to
+    this process's streams (only a proxy's call does, as the kernel would have shown it: every
+    field of an answer is the student's, so no other request's text is shown anywhere)."""
+    if echo and isinstance(answer.get("stdout"), str):
+        sys.stdout.write(answer["stdout"][:8192])
+    if echo and isinstance(answer.get("stderr"), str):
+        sys.stderr.write(answer["stderr"][:8192])
     if "raised" in answer:
-        exc = answer["raised"]
-        raise exc if isinstance(exc, BaseException) else RuntimeError("the student's code failed")
+        exc = answer["raised"] if isinstance(answer["raised"], BaseException) else RuntimeError("the student's code failed")
+        exc.from_student = True  # its message is the student's text: a hidden test does not show it
+        raise exc
     return answer.get("value")
 
 
@@ -244,7 +256,7 @@ class Proxy:
             wire.encode(msg)  # what cannot cross fails here, in the judge, with its name
         except wire.CannotCross as exc:
             raise TypeError(f"an argument cannot be passed to the student's code: {exc}") from None
-        return _result(self._link.request(msg))
+        return _result(self._link.request(msg), echo=self._link.echo)
 
     def __repr__(self) -> str:
         return f"<function of the student's code ({self.ref.type_name})>"

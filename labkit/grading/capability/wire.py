@@ -46,8 +46,8 @@ __all__ = ["encode", "decode", "write_frame", "read_frame", "Ref", "CannotCross"
 
 #: Deepest nesting that crosses (lists in lists ...).
 MAX_DEPTH = 64
-#: Most items (list entries, dict pairs, array entries) in one message.
-MAX_ITEMS = 5_000_000
+#: Most items (list entries, dict pairs, ...; an array is one) in one message.
+MAX_ITEMS = 1_000_000
 _HEADER = struct.Struct(">Q")
 #: numpy dtypes of arrays that cross: booleans, integers, floats, complex numbers.
 _ARRAY_KINDS = "biufc"
@@ -101,10 +101,7 @@ def encode(value, to_ref=None) -> bytes:
         if isinstance(v, BaseException):
             return exception_to_wire(v)
         if isinstance(v, (np.ndarray, np.generic)) and v.dtype.kind in _ARRAY_KINDS:
-            a = np.ascontiguousarray(v)
-            count[0] += a.size
-            if count[0] > MAX_ITEMS:
-                raise CannotCross(f"more than {MAX_ITEMS} items")
+            a = np.ascontiguousarray(v)  # one item however large: its bytes count against the frame's cap
             data = base64.b64encode(a.tobytes()).decode()
             if isinstance(v, np.generic):
                 return {"$n": a.dtype.str, "data": data}
@@ -196,7 +193,7 @@ def decode(data: bytes, from_ref=None):
         if tag == "$b" and isinstance(body, str):
             return _b64(body)
         if tag in ("$a", "$n"):
-            return _array(v, tag, count)
+            return _array(v, tag)
         if tag == "$ref" and isinstance(body, int) and not isinstance(body, bool):
             ref = Ref(body, v.get("type", "object") if isinstance(v.get("type"), str) else "object",
                       v.get("callable") is True)
@@ -215,7 +212,7 @@ def _b64(text: str) -> bytes:
         raise WireError("malformed bytes") from None
 
 
-def _array(v: dict, tag: str, count: list):
+def _array(v: dict, tag: str):
     try:
         dtype = np.dtype(v[tag])
     except (TypeError, ValueError):
@@ -228,8 +225,7 @@ def _array(v: dict, tag: str, count: list):
                                             for s in shape)) or len(shape) > 32:
         raise WireError("malformed shape")
     size = math.prod(shape)
-    count[0] += size
-    if count[0] > MAX_ITEMS or len(data) != size * dtype.itemsize:
+    if len(data) != size * dtype.itemsize:
         raise WireError("array data does not match its shape")
     a = np.frombuffer(data, dtype=dtype).reshape(shape).copy()
     return a[()] if tag == "$n" else a

@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -41,6 +42,7 @@ from labkit.grading import sandbox as _sandbox
 from labkit.grading.capability import kit as _kit
 from labkit.grading.configs import submission_secret
 from labkit.grading.nbgrader.kernel import kernel_kit, sandbox_mode
+from labkit.grading.nbgrader import remote
 from labkit.grading.nbgrader.limited import LimitedExecute
 from labkit.grading.secret import course_secret
 from labkit.grading.trusted import PlanError, apply_outcome, judge_job, source_file, student_code
@@ -82,8 +84,45 @@ class TrustedExecute(LimitedExecute):
     load_timeout = Integer(60, help="Seconds the student's code may take to load (its top-level statements) "
                            "in the student's process.").tag(config=True)
 
+    #: Set on a Dask worker: grade here, whatever the environment says.
+    local_only = False
+
     def preprocess(self, nb, resources=None, km=None):
         resources = resources if resources is not None else {}
+        address = None if self.local_only else remote.scheduler_address()
+        if address:
+            return self._grade_remotely(address, nb, resources)
+        return self._grade_here(nb, resources, km)
+
+    def _grade_remotely(self, address: str, nb, resources):
+        """The notebook graded on the cluster (:mod:`~labkit.grading.nbgrader.remote`); the
+        report written here, beside the autograded notebook, as a local grading writes it."""
+        info = resources.get("nbgrader", {})
+        who = f"{info.get('student', '?')}/{info.get('assignment', '?')}/{info.get('notebook', '?')}"
+        root = Path(self.course_root or self.config.CourseDirectory.get("root", None) or os.getcwd()).resolve()
+        path = root / "source" / info.get("assignment", "") / f"{info.get('notebook', '')}.ipynb"
+        folder = (resources.get("metadata") or {}).get("path") or ""
+        files = {}
+        for f in sorted(Path(folder).iterdir()) if folder and os.path.isdir(folder) else []:
+            if f.is_file() and not f.is_symlink() and not f.name.endswith(REPORT_SUFFIX) and f.stat().st_size < 8 << 20:
+                files[f.name] = f.read_bytes().hex()
+        settings = {}
+        for name in self.trait_names(config=True):
+            value = getattr(self, name)
+            if name != "course_root" and isinstance(value, (int, float, str, bool, list, type(None))):
+                settings[name] = value
+        job = {"notebook": nbformat.writes(nb), "source": path.read_text(encoding="utf-8"), "info": dict(info),
+               "secret": course_secret(root).hex(), "files": files, "settings": settings}
+        try:
+            result = remote.submit(address, grade_job, job, timeout=self.submission_timeout + 120)
+        except TimeoutError:
+            raise GradingError(f"cannot grade {who}: time limit: the cluster at {address} did not return it within "
+                               f"{self.submission_timeout + 120} s") from None
+        report = dict(result["report"], worker=result.get("worker"))
+        self._write_report(resources, info, report)
+        return nbformat.reads(result["notebook"], as_version=4), resources
+
+    def _grade_here(self, nb, resources, km=None):
         self._skip, self._skipped, self._killed, self._output_cut, self._warning = set(), [], None, False, None
         info = resources.get("nbgrader", {})
         who = f"{info.get('student', '?')}/{info.get('assignment', '?')}/{info.get('notebook', '?')}"
@@ -97,6 +136,7 @@ class TrustedExecute(LimitedExecute):
         except PlanError as exc:
             raise GradingError(f"cannot grade {who}: {exc}. Fix the instructor's notebook {path}; "
                                "no submission can be graded until then.") from exc
+        _refuse_links(root / "submitted" / str(info.get("student", "")) / str(info.get("assignment", "")), who)
         mode = sandbox_mode()
         bwrap = _sandbox.find() if mode == "bubblewrap" else None
         if mode == "bubblewrap" and bwrap is None:
@@ -175,7 +215,7 @@ class TrustedExecute(LimitedExecute):
         job["student"]["cwd"] = folder if bwrap is None else None
         start = time.monotonic()
         try:
-            outcome = _run_judge(job, deadline - time.monotonic())
+            outcome = _run_judge(job, deadline - time.monotonic(), memory_mb=self.memory_mb)
         except subprocess.TimeoutExpired:
             why = f"time limit: grading this notebook took longer than {self.submission_timeout} s"
             outcome = {"status": "not graded", "cause": why, "cells": {}, "course_errors": [why]}
@@ -281,14 +321,21 @@ def graded_code_cell(code) -> nbformat.NotebookNode:
     return nbformat.v4.new_markdown_cell("\n".join(lines), metadata={"labkit": {"graded_code": True}})
 
 
-def _run_judge(job: dict, timeout: float) -> dict:
+def _run_judge(job: dict, timeout: float, memory_mb: int = 4096) -> dict:
     """Run the judge process on ``job``; its outcome. ``subprocess.TimeoutExpired`` past
     ``timeout`` seconds (the judge and everything it started are then ended); RuntimeError
-    when it fails."""
+    when it fails. The judge's address space is limited to ``memory_mb`` (what the student's
+    answers decode to counts there: past it, a test fails with MemoryError, the grader lives)."""
+    limit = int(memory_mb) * 1024 * 1024
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
     # -I: no working folder or user site on the judge's path (a submission's folder could
     # hold a numpy.py); labkit and its dependencies come from this Python's installation.
     proc = subprocess.Popen([sys.executable, "-I", "-m", "labkit.grading.capability.judge"], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=limited if limit > 0 else None)
     try:
         out, err = proc.communicate(json.dumps(job).encode(), timeout=max(1.0, timeout))
     except subprocess.TimeoutExpired:
@@ -301,6 +348,21 @@ def _run_judge(job: dict, timeout: float) -> dict:
         tail = err.decode(errors="replace").strip().splitlines()[-3:]
         raise RuntimeError(" / ".join(tail) or f"exit code {proc.returncode}")
     return json.loads(out)
+
+
+def _refuse_links(folder: Path, who: str) -> None:
+    """A submitted folder is files: a link in it (which nbgrader would copy as the file it
+    points to, the gradebook or the grading secret, say) stops its grading before anything runs."""
+    if not folder.is_dir() or folder.is_symlink():
+        if folder.is_symlink():
+            raise GradingError(f"cannot grade {who}: its submitted folder {folder} is a link; collect it again")
+        return
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in dirnames + filenames:
+            if os.path.islink(os.path.join(dirpath, name)):
+                raise GradingError(f"cannot grade {who}: its submitted folder holds a link "
+                                   f"({os.path.relpath(os.path.join(dirpath, name), folder)}); a submission is "
+                                   "files only: remove it, or collect the submission again with lab.py collect")
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
@@ -319,6 +381,45 @@ def _fingerprint(keys: list, secret: bytes) -> str:
 
 def _error_output(ename: str, message: str):
     return new_output("error", ename=ename, evalue=message, traceback=[f"\x1b[0;31m{ename}\x1b[0m: {message}"])
+
+
+def grade_job(job: dict) -> dict:
+    """Grade one notebook here, from a job of :meth:`TrustedExecute._grade_remotely` (on a Dask
+    worker): a course of its own in a temporary folder, the settings the course gave, the
+    same sandbox. The graded notebook, the report, and where it was graded."""
+    import tempfile  # noqa: PLC0415 - only a worker's job needs a folder of its own
+
+    from traitlets.config import Config  # noqa: PLC0415 - the job's settings, on the worker only
+
+    info = job["info"]
+    with tempfile.TemporaryDirectory(prefix="labkit-grade-") as tmp:
+        root = Path(tmp)
+        source = root / "source" / info["assignment"] / f"{info['notebook']}.ipynb"
+        source.parent.mkdir(parents=True)
+        source.write_text(job["source"], encoding="utf-8")
+        secret = root / ".grading-secret"
+        secret.write_text(bytes.fromhex(job["secret"]).decode(), encoding="utf-8")
+        secret.chmod(0o600)
+        folder = root / "autograded" / info["student"] / info["assignment"]
+        folder.mkdir(parents=True)
+        for name, data in job["files"].items():
+            if "/" not in name and name not in (".", ".."):
+                (folder / name).write_bytes(bytes.fromhex(data))
+        c = Config()
+        for name, value in job["settings"].items():
+            setattr(c.TrustedExecute, name, value)
+        ex = TrustedExecute(config=c)
+        ex.course_root, ex.local_only = str(root), True
+        resources = {"nbgrader": dict(info), "metadata": {"path": str(folder)}}
+        nb, _ = ex.preprocess(nbformat.reads(job["notebook"], as_version=4), resources)
+        report = json.loads((folder / f"{info['notebook']}{REPORT_SUFFIX}").read_text(encoding="utf-8"))
+    try:
+        from distributed import get_worker  # noqa: PLC0415 - optional: where the job ran
+
+        where = get_worker().address
+    except (ImportError, ValueError):
+        where = None
+    return {"notebook": nbformat.writes(nb), "report": report, "worker": where}
 
 
 def check_source(path, modules=_kit.DEFAULT_MODULES, timeout: float = 300.0) -> list[str]:
