@@ -14,6 +14,11 @@ The endless-loop submission is left out unless ``--with-loop`` is given: by desi
 costs the 30 s cell timeout plus one 5 s check limit, whatever the machine, so it
 measures the timeout settings rather than throughput.
 
+In the same run it also times a second, unchanged run (every submission skipped), plain
+``nbgrader autograde`` of the same class in a course without labkit's wiring (its kernel
+decides the scores: the anchor), and the class on a local Dask cluster of two one-thread
+workers (``--no-plain`` / ``--no-dask`` leave them out).
+
 Each run grades the submissions twice, side by side: in the bubblewrap sandbox (the
 default, with the per-submission limits of ``labkit.grading.nbgrader.LimitedExecute``: a
 cgroup where one can be had, the size-limited scratch folder, the notebook time limit) and
@@ -57,6 +62,8 @@ def main() -> int:
     parser.add_argument("--with-loop", action="store_true", help="include the endless-loop submission")
     parser.add_argument("--keep", default=None, help="build the course here and keep it (default: a temp dir)")
     parser.add_argument("--no-compare", action="store_true", help="only the sandboxed run")
+    parser.add_argument("--no-plain", action="store_true", help="without the plain nbgrader run")
+    parser.add_argument("--no-dask", action="store_true", help="without the 2-worker local Dask cluster run")
     args = parser.parse_args()
     if "MENAGERIE_ROOT" not in os.environ and (REPO.parent / "shared" / "menagerie").is_dir():
         os.environ["MENAGERIE_ROOT"] = str(REPO.parent / "shared" / "menagerie")
@@ -106,12 +113,22 @@ def main() -> int:
                 if got != want or not report.graded:
                     wrong.append(f"[{mode}] {sid}: got {got}, expected {want}")
         os.environ.pop(SANDBOX_ENV, None)
+        t0 = time.perf_counter()
+        again = autograde(course, ASSIGNMENT, jobs=jobs, progress=False, release=release)
+        walls["resume (unchanged)"] = time.perf_counter() - t0
+        assert len(again.skipped) == len(ids), "the unchanged run graded something again"
+        if not args.no_plain:
+            walls["plain nbgrader"] = _plain_nbgrader(root)
+        if not args.no_dask:
+            walls["dask, 2 workers"] = _on_dask(course, 2)
         print()
         print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores, "
               f"Python {platform.python_version()}")
         print(f"release (generate_assignment): {t_release:.1f} s")
         for mode, wall in walls.items():
-            print(f"autograde ({mode:>10}): {len(ids)} submissions, {jobs} worker(s): {wall:.1f} s wall, "
+            how = {"plain nbgrader": "1 process, its own kernel, no judge", "dask, 2 workers": "2 Dask workers"}.get(
+                mode, f"{jobs} worker(s)")
+            print(f"autograde ({mode:>18}): {len(ids)} submissions, {how}: {wall:.1f} s wall, "
                   f"{wall / len(ids):.2f} s per submission, {60 * len(ids) / wall:.1f} submissions/min")
         if "none" in walls:
             extra = (walls["bubblewrap"] - walls["none"]) * jobs / len(ids)
@@ -140,6 +157,57 @@ def main() -> int:
     finally:
         if tmp is not None:
             tmp.cleanup()
+
+
+def _plain_nbgrader(root: Path) -> float:
+    """Plain ``nbgrader autograde`` of the same submissions in a copy of the course whose config
+    wires in nothing of labkit (nbgrader's own Execute: the student's kernel decides)."""
+    import subprocess
+
+    plain = root.parent / (root.name + "-plain")
+    shutil.rmtree(plain, ignore_errors=True)
+    plain.mkdir()
+    for name in ("source", "release", "submitted"):
+        shutil.copytree(root / name, plain / name)
+    shutil.copy(root / "gradebook.db", plain / "gradebook.db")
+    (plain / "nbgrader_config.py").write_text(
+        "c = get_config()\nc.CourseDirectory.root = %r\nc.CourseDirectory.course_id = 'bench'\n"
+        "c.Execute.timeout = 30\n" % str(plain), encoding="utf-8")
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "nbgrader", "autograde", ASSIGNMENT, "--force"], cwd=plain,
+                   capture_output=True, check=True, env=dict(os.environ, LABKIT_MODE="grading"))
+    wall = time.perf_counter() - t0
+    shutil.rmtree(plain, ignore_errors=True)
+    return wall
+
+
+def _on_dask(course: Course, workers: int) -> float:
+    """The same class on a local Dask cluster (a scheduler and ``workers`` one-thread workers)."""
+    import socket
+    import subprocess
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": REPO}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], **quiet)]
+    try:
+        procs += [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                    "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"], **quiet)
+                  for _ in range(workers)]
+        import distributed
+
+        with distributed.Client(address, timeout=60) as client:
+            client.wait_for_workers(workers, timeout=120)
+        t0 = time.perf_counter()
+        autograde(course, ASSIGNMENT, progress=True, release=release, force=True, scheduler=address)
+        return time.perf_counter() - t0
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+            p.wait(30)
 
 
 if __name__ == "__main__":

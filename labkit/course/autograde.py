@@ -288,7 +288,8 @@ def _select(course: Course, assignment: str, students) -> list[str]:
 
 
 def autograde(course: Course, assignment: str, students=None, jobs: int | None = None,
-              progress: bool | str = True, release=None, force: bool = False) -> AutogradeRun:
+              progress: bool | str = True, release=None, force: bool = False,
+              scheduler: str | None = None) -> AutogradeRun:
     """``nbgrader autograde`` every (or each given) submitted student; see the module docstring.
 
     Submissions graded before from unchanged inputs are skipped (:mod:`labkit.course.resume`)
@@ -300,9 +301,24 @@ def autograde(course: Course, assignment: str, students=None, jobs: int | None =
     ``release(course, assignment)`` is called first when the gradebook does not know the
     assignment yet (it records the assignment and its cells). Backs up the gradebook, sets
     the due date, grades, then stores the late penalties computed from the final scores.
+
+    ``scheduler``: the address of a Dask scheduler whose workers judge and run the notebooks
+    (:mod:`labkit.grading.nbgrader.remote`; default: Dask's ``scheduler-address`` setting where
+    one is set, else this machine); ``jobs`` then defaults to the cluster's threads.
     """
     with course.exclusive("autograde"):
-        return _autograde(course, assignment, students, jobs, progress, release, force)
+        if scheduler:
+            from labkit.grading.nbgrader.remote import SCHEDULER_ENV  # heavy: the package loads nbgrader
+
+            os.environ[SCHEDULER_ENV] = scheduler  # read by the grading workers this run starts
+        try:
+            return _autograde(course, assignment, students, jobs, progress, release, force)
+        finally:
+            if scheduler:
+                from labkit.grading.nbgrader.remote import SCHEDULER_ENV, close_clients  # loaded above
+
+                close_clients()
+                os.environ.pop(SCHEDULER_ENV, None)
 
 
 def _autograde(course, assignment, students, jobs, progress, release, force) -> AutogradeRun:
@@ -323,6 +339,15 @@ def _autograde(course, assignment, students, jobs, progress, release, force) -> 
     notes = []
     if grade:
         notes = preflight(course, assignment)
+        from labkit.grading.nbgrader import remote  # heavy: the package loads nbgrader
+
+        address = remote.scheduler_address()
+        if address:
+            problems = remote.check_workers(address, need_sandbox=sandbox_mode() == "bubblewrap")
+            if problems:
+                raise RuntimeError("the Dask cluster cannot grade, so nothing was graded:\n" + "\n".join(problems))
+            jobs = jobs or remote.cluster_threads(address)
+            notes.append(f"graded on the Dask cluster at {address} ({jobs} at a time)")
         course.backup_gradebook()
         if assignment not in course.gradebook_assignments():
             if release is None:

@@ -198,7 +198,8 @@ def cmd_autograde(course: Course, args) -> int:
         os.environ[SANDBOX_ENV] = "none"
     assignment = course.assignment(args.assignment)
     try:
-        run = autograde(course, assignment, args.student, args.jobs, release=release, force=args.force)
+        run = autograde(course, assignment, args.student, args.jobs, release=release, force=args.force,
+                        scheduler=args.scheduler)
     except KeyboardInterrupt:
         print("\nautograde interrupted: the submissions finished are recorded; `python3 lab.py autograde` "
               "grades the rest", file=sys.stderr, flush=True)
@@ -307,6 +308,9 @@ def _parser() -> argparse.ArgumentParser:
                         "unchanged since they were graded (skipped otherwise)")
     p.add_argument("--no-sandbox", action="store_true",
                    help="without bubblewrap (grades are then not protected; the summary says so)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="grade on this Dask cluster (tcp://HOST:8786; default: Dask's scheduler-address "
+                        "setting, else this machine)")
     add("status", cmd_status, "every student: submitted, late, missing, not graded; scores and penalties")
     p = add("export", cmd_export, "grades.csv, or the LMS's grade-import shape")
     p.add_argument("--lms", choices=["canvas", "moodle"], default=None, help="the LMS's import shape")

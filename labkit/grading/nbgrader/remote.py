@@ -14,12 +14,13 @@ anyone is graded.
 
 from __future__ import annotations
 
+import atexit
 import os
 import uuid
 
 from labkit.grading import sandbox
 
-__all__ = ["SCHEDULER_ENV", "scheduler_address", "submit", "check_workers", "cluster_threads"]
+__all__ = ["SCHEDULER_ENV", "scheduler_address", "submit", "check_workers", "cluster_threads", "close_clients"]
 
 SCHEDULER_ENV = "LABKIT_DASK_SCHEDULER"
 _CLIENTS: dict = {}
@@ -46,18 +47,21 @@ def _dask_config_files() -> bool:
 
 
 def _client(address: str):
-    if address not in _CLIENTS:
+    # One client per process: a forked grading worker must not use its parent's (that client's
+    # event-loop thread did not come along, and a submit would wait for ever).
+    address_key = (os.getpid(), address)
+    if address_key not in _CLIENTS:
         try:
             from distributed import Client  # noqa: PLC0415 - optional: the cluster extra
         except ImportError:
             raise RuntimeError("grading on a Dask cluster needs dask.distributed: pip install 'labkit[cluster]' "
                                "(or pip install distributed)") from None
         try:
-            _CLIENTS[address] = Client(address, timeout=30, set_as_default=False)
+            _CLIENTS[address_key] = Client(address, timeout=30, set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise RuntimeError(f"cannot reach the Dask scheduler at {address} ({exc}); start one with "
                                "`dask scheduler` (see docs/instructors.md)") from None
-    return _CLIENTS[address]
+    return _CLIENTS[address_key]
 
 
 def submit(address: str, fn, job: dict, timeout: float) -> dict:
@@ -97,3 +101,16 @@ def check_workers(address: str, need_sandbox: bool = True) -> list[str]:
 def cluster_threads(address: str) -> int:
     """How many tasks the cluster runs at once (its workers' threads)."""
     return max(1, sum(_client(address).nthreads().values()))
+
+
+def close_clients() -> None:
+    """Close this process's connections to clusters (at the end of a run, and at exit)."""
+    for key in [k for k in _CLIENTS if k[0] == os.getpid()]:
+        client = _CLIENTS.pop(key)
+        try:
+            client.close(timeout=10)
+        except Exception:  # noqa: BLE001 - a cluster already gone: nothing to close
+            pass
+
+
+atexit.register(close_clients)
