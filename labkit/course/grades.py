@@ -36,13 +36,14 @@ OUTCOMES_FILE = "grading-status.json"
 REPORT_SUFFIX = ".grading.json"
 
 
-_PROBLEM_ID = re.compile(r"^(p\d+)_")
+_PROBLEM_ID = re.compile(r"^([A-Za-z]+\d+)_")
 
 
 def problem_of(grade_id: str, notebook: str = "") -> str:
     """The column a grade cell counts in: ``"p1_visible"`` -> ``"p1"`` (the course's test
-    cells are named ``<problem>_<what>``); any other grade id (an ordinary nbgrader
-    assignment's ``correct_squares``) counts in its notebook's column."""
+    cells are named ``<problem>_<what>``, the problem a word ending in its number: ``p1``,
+    ``q2``, ``task3``); any other grade id (an ordinary nbgrader assignment's
+    ``correct_squares``) counts in its notebook's column."""
     m = _PROBLEM_ID.match(grade_id)
     return m.group(1) if m else (notebook or grade_id)
 
