@@ -112,11 +112,12 @@ def main() -> int:
                 got = {p: v[0] for p, v in table[sid].problems.items()} if sid in table else None
                 if got != want or not report.graded:
                     wrong.append(f"[{mode}] {sid}: got {got}, expected {want}")
+            if mode == "bubblewrap":  # the same class again, unchanged: every submission skipped
+                t0 = time.perf_counter()
+                again = autograde(course, ASSIGNMENT, jobs=jobs, progress=False, release=release)
+                walls["resume (unchanged)"] = time.perf_counter() - t0
+                assert len(again.skipped) == len(ids), "the unchanged run graded something again"
         os.environ.pop(SANDBOX_ENV, None)
-        t0 = time.perf_counter()
-        again = autograde(course, ASSIGNMENT, jobs=jobs, progress=False, release=release)
-        walls["resume (unchanged)"] = time.perf_counter() - t0
-        assert len(again.skipped) == len(ids), "the unchanged run graded something again"
         if not args.no_plain:
             walls["plain nbgrader"] = _plain_nbgrader(root)
         if not args.no_dask:

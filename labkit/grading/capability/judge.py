@@ -183,11 +183,11 @@ def _error(exc: BaseException, label: str, hidden: frozenset[int] = frozenset())
     (a hidden test's line by its number alone: its code is not for the student; and in a cell
     with hidden tests, no message that carries the student's text)."""
     ename, evalue = type(exc).__name__, str(exc)
+    render = getattr(exc, "_render_traceback_", None)
+    if callable(render) and type(exc).__module__.startswith("labkit."):  # a check's verdict: already quiet
+        return {"output_type": "error", "ename": "AssertionError", "evalue": evalue, "traceback": render()}
     if hidden and _from_student(exc):
         evalue = _NOT_SHOWN
-    render = getattr(exc, "_render_traceback_", None)
-    if callable(render) and type(exc).__module__.startswith("labkit."):
-        return {"output_type": "error", "ename": "AssertionError", "evalue": evalue, "traceback": render()}
     lines = [f"\x1b[0;31m{ename}\x1b[0m                                Traceback (most recent call last)"]
     for fr in traceback.extract_tb(exc.__traceback__):
         if fr.filename == label:
