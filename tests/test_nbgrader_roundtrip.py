@@ -196,6 +196,10 @@ def test_round_trip(course_copy, tmp_path):
     for forbidden in ("WROTE", "NETWORK connected"):
         assert forbidden not in report, report
     assert not list(root.rglob("pwned*")) and not list(Path("/tmp").glob("pwned*"))
+    # The descriptor writer reached no file of the course (the log among them).
+    for path in root.rglob("*"):
+        if path.is_file() and "fd_writer" not in path.parts and path.stat().st_size < 50_000_000:
+            assert b"FD_WRITER WAS HERE" not in path.read_bytes(), path
     assert _digest(root) == before
 
     # Feedback pages for two broken submissions: the message, the points, no hidden test code.

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import zmq
 import zmq.asyncio
+from jupyter_client.asynchronous import AsyncKernelClient
 from jupyter_client.manager import AsyncKernelManager
 
 import labkit
@@ -22,7 +23,7 @@ from labkit.grading import sandbox as _sandbox
 from labkit.grading.configs import SECRET_ENV
 from labkit.publish import INSTRUCTOR_ONLY
 
-__all__ = ["kernel_kit", "sandbox_mode", "SandboxedKernelManager", "KERNEL_HIDDEN", "SANDBOX_ENV"]
+__all__ = ["kernel_kit", "sandbox_mode", "SandboxedKernelManager", "GradingClient", "KERNEL_HIDDEN", "SANDBOX_ENV"]
 
 SANDBOX_ENV = "LABKIT_GRADING_SANDBOX"
 #: Parts of labkit (relative to its folder) that a graded kernel does not see: what students
@@ -57,6 +58,27 @@ def sandbox_mode() -> str:
     return mode
 
 
+#: Milliseconds a send to a kernel may wait before it fails.
+SEND_TIMEOUT_MS = 10_000
+
+
+def _bounded(context) -> None:
+    """Sockets made by ``context`` from now on give up a send after :data:`SEND_TIMEOUT_MS` and
+    drop what is unsent when closed."""
+    context.setsockopt(zmq.SNDTIMEO, SEND_TIMEOUT_MS)
+    context.setsockopt(zmq.LINGER, 0)
+
+
+class GradingClient(AsyncKernelClient):
+    """The grader's client of a sandboxed kernel: every channel but the heartbeat. A kernel
+    that scribbles over its own sockets could leave the heartbeat's send waiting for ever, and
+    its thread with it (nbgrader would hang in the kernel's cleanup); whether the kernel lives is
+    read from its process instead, as nbclient does."""
+
+    def start_channels(self, shell=True, iopub=True, stdin=True, hb=True, control=True):
+        return super().start_channels(shell=shell, iopub=iopub, stdin=stdin, hb=False, control=control)
+
+
 class SandboxedKernelManager(AsyncKernelManager):
     """A kernel manager whose kernel process runs in a :class:`~labkit.grading.sandbox.Sandbox`.
 
@@ -72,16 +94,22 @@ class SandboxedKernelManager(AsyncKernelManager):
         super().__init__(*args, **kw)
         self._sandbox, self._grading_env, self._cgroup = sandbox, grading_env, cgroup
         self._max_message = int(max_message_bytes)
+        self.client_factory = GradingClient
+        _bounded(self.context)
         # A signal would reach bubblewrap, not the kernel inside it: interrupt by message
         # (ipykernel then interrupts itself), so a cell that never ends is stopped.
         self.kernel_spec.interrupt_mode = "message"
 
     def client(self, **kwargs):
         """The grader's client of this kernel: ZMQ refuses a message larger than
-        ``max_message_bytes`` at the transport, before the grader receives or decodes it."""
-        if self._max_message > 0 and "context" not in kwargs:
+        ``max_message_bytes`` at the transport, before the grader receives or decodes it, and a
+        send that cannot go (a kernel that broke its own sockets) fails after a while instead of
+        waiting for ever."""
+        if "context" not in kwargs:
             context = zmq.asyncio.Context()
-            context.setsockopt(zmq.MAXMSGSIZE, self._max_message)
+            _bounded(context)
+            if self._max_message > 0:
+                context.setsockopt(zmq.MAXMSGSIZE, self._max_message)
             kwargs["context"] = context
         return super().client(**kwargs)
 

@@ -132,6 +132,9 @@ class LimitedExecute(Execute):
                 self._cgroup.close()
 
     def create_kernel_manager(self):
+        # Ended, not asked to shut down: the kernel is the student's (it may ignore the request, or
+        # have broken the sockets it would come on), and its sandbox goes with it anyway.
+        self.shutdown_kernel = "immediate"
         kn = self.kernel_name or self.nb.metadata.get("kernelspec", {}).get("name") or "python3"
         self.kernel_name = kn
         # A message far past the whole notebook's output budget could never be kept: ZMQ drops

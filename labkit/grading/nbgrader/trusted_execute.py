@@ -124,6 +124,7 @@ class TrustedExecute(LimitedExecute):
 
     def _grade_here(self, nb, resources, km=None):
         self._skip, self._skipped, self._killed, self._output_cut, self._warning = set(), [], None, False, None
+        self._kernel_failure = None
         info = resources.get("nbgrader", {})
         who = f"{info.get('student', '?')}/{info.get('assignment', '?')}/{info.get('notebook', '?')}"
         root = Path(self.course_root or self.config.CourseDirectory.get("root", None) or os.getcwd()).resolve()
@@ -164,6 +165,8 @@ class TrustedExecute(LimitedExecute):
                           hidden_draw=_fingerprint(outcome.get("hidden_draw", []), secret),
                           seconds={"judge": outcome.get("seconds"), "kernel": self.limits_report().get("seconds")})
             report["limits"] = self.limits_report()
+            if getattr(self, "_kernel_failure", None):
+                report["kernel_run"] = f"the notebook's own run stopped: {self._kernel_failure}"
             self._write_report(resources, info, report)
         finally:
             watchdog.cancel()
@@ -256,6 +259,12 @@ class TrustedExecute(LimitedExecute):
         self.notebook_timeout = max(1, min(saved or left, left - self.kill_grace - 2))
         try:
             self._execute(nb, resources, km, who)
+        except GradingError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the run is for display: the grade is the judge's already
+            self.log.warning("the notebook's own run of %s stopped (%s: %s); graded all the same", who,
+                             type(exc).__name__, str(exc)[:200])
+            self._kernel_failure = f"{type(exc).__name__}: {str(exc)[:300]}"
         finally:
             self.notebook_timeout = saved
 
