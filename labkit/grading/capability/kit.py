@@ -23,6 +23,7 @@ import sysconfig
 from pathlib import Path
 
 import labkit
+from labkit import lie
 
 __all__ = ["student_kit", "allowed_paths", "masked_dirs", "command", "KIT_FILES", "DEFAULT_MODULES",
            "READY_MADE_NAMES"]
@@ -60,8 +61,6 @@ def __getattr__(name):
 
 def student_kit(dest) -> Path:
     """Write the student build of labkit to ``dest/labkit``; returns ``dest`` (for ``sys.path``)."""
-    from labkit import lie  # noqa: PLC0415 - its public names make the build's __init__
-
     src = Path(labkit.__file__).resolve().parent
     dest = Path(dest)
     pkg = dest / "labkit"

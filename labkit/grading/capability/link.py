@@ -16,6 +16,7 @@ fails the test, saying so).
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -197,8 +198,6 @@ class StudentProcess:
         try:
             answer = self.request({"op": "calls", "ref": fn.ref, "args": [list(a) for a in args],
                                    "timeout": float(timeout), "budget": float(budget)}, timeout=budget + 10)
-            import json  # noqa: PLC0415 - tiny
-
             calls = [Call.from_json(c) for c in json.loads(_result(answer))]
         except CallTimedOut:
             calls = [Call(CallStatus.TIMEOUT, exc_message="budget")]
