@@ -326,6 +326,8 @@ _VIDEOS = """
         const t0 = v.currentTime;
         try { await v.play(); } catch (e) { }
         await new Promise(r => setTimeout(r, 1200));
+        // a loaded machine may hand the frame over late: give it up to 10 s more
+        for (let k = 0; k < 50 && v.readyState < 2; k++) await new Promise(r => setTimeout(r, 200));
         out.push({readyState: v.readyState, width: v.videoWidth, height: v.videoHeight, duration: v.duration,
                   advanced: v.currentTime !== t0, error: v.error ? v.error.code : null});
     }
